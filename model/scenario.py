@@ -1,0 +1,205 @@
+"""What a simulation does: the scenario, its input profile, the controller and the solver settings.
+
+Every physical value accepts an SI number or a string with a unit (``"80 deg"``, ``"18 mA"``).
+
+Kinds
+-----
+``feedforward_step``
+    The paper's dynamic study: open loop, the current steps to the feed-forward current that
+    statically holds ``target`` against spring, preload and load ("compensated in advance").
+``angle_step``
+    Closed loop: the same feed-forward plus a PID law on the angle error (derivative on the
+    measured angle, integrator clamped while the current saturates), current limited to
+    0..i_max.
+``current_step``
+    Open loop, the current steps to ``current``.
+``profile``
+    A current (open loop) or setpoint (closed loop) profile: ramp, sine or a piecewise-linear
+    table.
+
+The default controller (PD with feed-forward, Kp = 2 mA/deg, Kd = 0.115 mA/(deg/s), Ki = 0) is
+the one MODEL_SPEC.md's calibration names; the paper gives no feedback law.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from .params import DEG, _Physical, _q
+from .units import UnitError, to_si
+
+
+class Controller(_Physical):
+    """PID gains on the plate angle error (SI: A/rad, A/(rad s), A s/rad) and the feed-forward."""
+
+    kp: float = _q(2e-3 / DEG, "A/rad", "mA/deg", 0.0, 100.0, "Proportional gain (default 2 mA/deg).")
+    ki: float = _q(
+        0.0,
+        "A/(rad*s)",
+        "mA/(deg*s)",
+        0.0,
+        1000.0,
+        "Integral gain (default 0: PD). The integrator is clamped while the current saturates.",
+    )
+    kd: float = _q(
+        0.115e-3 / DEG,
+        "A*s/rad",
+        "mA*s/deg",
+        0.0,
+        10.0,
+        "Derivative gain on the measured angle (default 0.115 mA/(deg/s)).",
+    )
+    feedforward: bool = Field(True, description="Add the static feed-forward current of the setpoint.")
+
+
+class Solver(_Physical):
+    """Integrator settings. ``atol`` maps state names (p2, y, v, xi, i) to absolute tolerances."""
+
+    method: Literal["LSODA", "Radau", "BDF", "RK45", "DOP853"] = Field(
+        "LSODA",
+        description="scipy.integrate.solve_ivp method; the system is stiff (use LSODA, Radau or BDF).",
+    )
+    rtol: float = _q(1e-6, "1", "1", 1e-12, 1e-2, "Relative tolerance.")
+    atol: dict[str, float] = Field(
+        default_factory=lambda: {"p2": 1.0, "y": 1e-7, "v": 1e-6, "xi": 1e-6, "i": 1e-7},
+        description="Absolute tolerances per state: p2 (Pa), y (m), v (m/s), xi (rad s), i (A).",
+    )
+    max_step: float | None = _q(None, "s", "s", 1e-6, 100.0, "Largest step (none by default).", nullable=True)
+    max_wall_time: float | None = _q(
+        None, "s", "s", 0.01, 3600.0, "Stop with an error past this wall-clock time.", nullable=True
+    )
+
+    @field_validator("atol", mode="after")
+    @classmethod
+    def _atol(cls, v: dict[str, float]) -> dict[str, float]:
+        allowed = {"p2", "y", "v", "xi", "i"}
+        for key, val in v.items():
+            if key not in allowed:
+                raise ValueError(f"atol.{key} is not a state; allowed: {', '.join(sorted(allowed))}")
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and 1e-15 <= val <= 1e6):
+                raise ValueError(f"atol.{key} = {val!r} is outside the allowed range 1e-15 .. 1e6")
+        return {"p2": 1.0, "y": 1e-7, "v": 1e-6, "xi": 1e-6, "i": 1e-7, **v}
+
+
+class Profile(_Physical):
+    """An input profile: of the current (open loop) or of the angle setpoint (closed loop).
+
+    ``ramp``: from ``start`` to ``end`` between ``t0`` and ``t0 + duration``, flat outside.
+    ``sine``: ``offset + amplitude sin(2 pi frequency (t - t0))``.
+    ``table``: piecewise linear through (``times``, ``values``), flat outside.
+    Values are A (current) or rad (setpoint), or unit strings.
+    """
+
+    of: Literal["current", "setpoint"] = "setpoint"
+    shape: Literal["ramp", "sine", "table"] = "ramp"
+    start: float = 0.0
+    end: float = 0.0
+    t0: float = _q(0.0, "s", "s", 0.0, 3600.0, "Start time of the ramp or phase origin of the sine.")
+    duration: float = _q(1.0, "s", "s", 0.0, 3600.0, "Ramp duration.")
+    offset: float = 0.0
+    amplitude: float = 0.0
+    frequency: float = _q(1.0, "Hz", "Hz", 0.0, 1000.0, "Sine frequency.")
+    times: list[float] = Field(default_factory=list, description="Table times (s), increasing.")
+    values: list[float] = Field(default_factory=list, description="Table values (A or rad).")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _values_in_units(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        of = data.get("of", "setpoint")
+        unit = "A" if of == "current" else "rad"
+        out = dict(data)
+        for key in ("start", "end", "offset", "amplitude"):
+            if key in out:
+                out[key] = _parse_value(f"profile.{key}", out[key], unit)
+        if "values" in out and isinstance(out["values"], list):
+            out["values"] = [_parse_value("profile.values", v, unit) for v in out["values"]]
+        if "times" in out and isinstance(out["times"], list):
+            out["times"] = [_parse_value("profile.times", v, "s") for v in out["times"]]
+        return out
+
+    @model_validator(mode="after")
+    def _check(self) -> Profile:
+        if self.shape == "table":
+            if len(self.times) < 1 or len(self.times) != len(self.values):
+                raise ValueError("profile.times and profile.values need the same, non-zero length")
+            if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
+                raise ValueError("profile.times must increase")
+        lim = (0.0, 0.2) if self.of == "current" else (0.0, math.pi / 2)
+        disp = "0 .. 200 mA" if self.of == "current" else "0 .. 90 deg"
+        vals = {"start": self.start, "end": self.end}
+        if self.shape == "sine":
+            vals = {
+                "offset - amplitude": self.offset - abs(self.amplitude),
+                "offset + amplitude": self.offset + abs(self.amplitude),
+            }
+        if self.shape == "table":
+            vals = {f"values[{j}]": v for j, v in enumerate(self.values)}
+        for name, v in vals.items():
+            if not (math.isfinite(v) and lim[0] - 1e-12 <= v <= lim[1] + 1e-12):
+                raise ValueError(f"profile.{name} = {v:g} is outside the allowed range {disp}")
+        return self
+
+
+def _parse_value(name: str, v: Any, unit: str) -> float:
+    try:
+        out = to_si(v, unit)
+    except UnitError as exc:
+        raise ValueError(f"{name}: {exc}") from None
+    if not math.isfinite(out):
+        raise ValueError(f"{name} = {v!r} is not a finite number")
+    return out
+
+
+class Scenario(_Physical):
+    """A simulation scenario (see the module docstring for the kinds).
+
+    Examples
+    --------
+    >>> s = Scenario(kind="feedforward_step", target="80 deg", t_end=3.0)
+    >>> round(s.target, 4)
+    1.3963
+    """
+
+    kind: Literal["feedforward_step", "angle_step", "current_step", "profile"] = "feedforward_step"
+    target: float = _q(
+        80 * DEG,
+        "rad",
+        "deg",
+        0.0,
+        math.pi / 2,
+        "Target plate opening of a step (feedforward_step, angle_step).",
+    )
+    current: float | None = _q(None, "A", "mA", 0.0, 0.1, "Current of a current_step.", nullable=True)
+    initial_current: float = _q(
+        0.0, "A", "mA", 0.0, 0.1, "Current before the step (used by start='equilibrium')."
+    )
+    t_step: float = _q(0.0, "s", "s", 0.0, 3600.0, "Time of the step.")
+    t_end: float = _q(3.0, "s", "s", 1e-3, 3600.0, "Duration of the run.")
+    start: Literal["unpressurised", "equilibrium"] = Field(
+        "unpressurised",
+        description="'unpressurised': the solenoid opens at t = 0, p2 = p0, piston on its "
+        "closed stop (the paper's tests). 'equilibrium': the static balance at initial_current.",
+    )
+    profile: Profile | None = None
+    controller: Controller = Field(default_factory=Controller)
+    solver: Solver = Field(default_factory=Solver)
+
+    @model_validator(mode="after")
+    def _check_kind(self) -> Scenario:
+        if self.kind == "current_step" and self.current is None:
+            raise ValueError("current_step needs 'current' (allowed range 0 .. 100 mA)")
+        if self.kind == "profile" and self.profile is None:
+            raise ValueError("a 'profile' scenario needs a 'profile' object")
+        return self
+
+    @property
+    def closed_loop(self) -> bool:
+        """True for the kinds with the angle feedback (angle_step, setpoint profiles)."""
+        return self.kind == "angle_step" or (
+            self.kind == "profile" and self.profile is not None and self.profile.of == "setpoint"
+        )

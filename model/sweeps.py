@@ -1,0 +1,135 @@
+"""Parameter studies: one-at-a-time sweeps, grids, lists of cases and Monte Carlo.
+
+A study is a list of *cases* (parameter overrides on a base); :func:`run_case` simulates one and
+returns a flat row of metrics, so a study's result is a table. The caller chooses how to map cases
+to workers (``map``: the built-in, a process pool's, a Dask client's), which keeps this module
+pure.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from .metrics import METRIC_NAMES
+from .params import ServoParams, error_line, field_meta
+from .results import METRIC_SERIES
+from .scenario import Scenario
+from .system import ModelError, simulate
+from .units import UnitError, to_si
+
+
+def _si(name: str, value: Any, *, delta: bool = False) -> float:
+    meta = field_meta(ServoParams, name)
+    if not meta:
+        raise ValueError(f"{name} is not a numeric parameter")
+    try:
+        return to_si(value, meta["unit"], delta=delta)
+    except UnitError as exc:
+        raise ValueError(f"{name}: {exc}") from None
+
+
+def _check_names(names: Iterable[str]) -> None:
+    for name in names:
+        if name not in ServoParams.model_fields:
+            raise ValueError(f"{name} is not a parameter of ServoParams")
+
+
+def grid_cases(vary: Mapping[str, Sequence[Any]]) -> list[dict[str, float]]:
+    """Every combination of the values in ``vary`` (one name: a one-at-a-time sweep)."""
+    _check_names(vary)
+    names = list(vary)
+    values = [[_si(n, v) for v in vary[n]] for n in names]
+    for n, vs in zip(names, values, strict=True):
+        if not vs:
+            raise ValueError(f"vary.{n} has no values")
+    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*values)]
+
+
+def monte_carlo_cases(
+    base: ServoParams, tolerances: Mapping[str, Mapping[str, Any]], samples: int, seed: int = 0
+) -> list[dict[str, float]]:
+    """``samples`` draws about ``base``: ``{"p1": {"dist": "uniform", "half_width": "10 kPa"},
+    "T2": {"dist": "normal", "sigma": "5 K"}}``. Tolerances are differences (``"10 K"``)."""
+    _check_names(tolerances)
+    rng = np.random.default_rng(seed)
+    draws: dict[str, np.ndarray] = {}
+    for name, tol in tolerances.items():
+        centre = getattr(base, name)
+        dist = tol.get("dist", "uniform")
+        if dist == "uniform":
+            hw = _si(name, tol.get("half_width", 0.0), delta=True)
+            draws[name] = centre + rng.uniform(-hw, hw, samples)
+        elif dist == "normal":
+            sd = _si(name, tol.get("sigma", 0.0), delta=True)
+            draws[name] = centre + rng.normal(0.0, sd, samples)
+        else:
+            raise ValueError(f"tolerances.{name}.dist = {dist!r}; allowed: uniform, normal")
+    return [{n: float(v[k]) for n, v in draws.items()} for k in range(samples)]
+
+
+def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] = ()) -> ServoParams:
+    """``base`` with the overrides of ``case``; ``hold=["n"]`` keeps n by scaling d2."""
+    params = ServoParams.with_values(base, **case)
+    if "n" in hold and "d2" not in case:
+        params = ServoParams.with_values(params, d2=params.d1**2 / (4.0 * base.n * params.lc0))
+    return params
+
+
+def flat_metrics(result: Any) -> dict[str, float | None]:
+    """``{"p2.settling_time_2pct": ..., ...}`` for every metric of p2, y and theta."""
+    out: dict[str, float | None] = {}
+    for s in METRIC_SERIES:
+        m = result.metrics[s].to_dict()
+        for k in METRIC_NAMES:
+            out[f"{s}.{k}"] = m[k]
+    return out
+
+
+def run_case(
+    task: tuple[dict[str, Any], dict[str, Any], dict[str, Any], Sequence[str], bool],
+) -> dict[str, Any]:
+    """Simulate one case. ``task = (base, case, scenario, hold, with_series)`` as plain dicts, so
+    that it pickles to any worker. Never raises for a bad case: the row says ``ok = False``."""
+    base_d, case, scen_d, hold, with_series = task
+    row: dict[str, Any] = {**case}
+    try:
+        base = ServoParams(**base_d)
+        params = apply_case(base, case, hold)
+        row.update({"d2": params.d2, "n": params.n} if "n" in hold else {})
+        r = simulate(params, Scenario(**scen_d))
+        row.update(ok=True, error=None, **flat_metrics(r))
+        if with_series:
+            row["series"] = {"t": r.t.tolist(), **{k: v.tolist() for k, v in r.series.items()}}
+    except (ModelError, ValueError) as exc:
+        row.update(ok=False, error=error_line(exc))
+    return row
+
+
+def run_study(
+    base: ServoParams,
+    scenario: Scenario,
+    cases: Sequence[Mapping[str, Any]],
+    *,
+    hold: Sequence[str] = (),
+    with_series: bool = False,
+    map: Callable[..., Iterable[dict[str, Any]]] = map,
+) -> list[dict[str, Any]]:
+    """Run every case (through ``map``) and return one row per case, in order, with ``case`` index."""
+    base_d, scen_d = base.model_dump(), scenario.model_dump()
+    tasks = [(base_d, dict(c), scen_d, tuple(hold), with_series) for c in cases]
+    rows = list(map(run_case, tasks))
+    for k, row in enumerate(rows):
+        row["case"] = k
+    return rows
+
+
+def finite_or_none(x: Any) -> Any:
+    """JSON-safe number: NaN and infinities become None."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

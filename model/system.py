@@ -1,0 +1,381 @@
+"""The whole servo valve as an ODE with end-stop events, and :func:`simulate`.
+
+State ``x = [p2, y, v, xi, i]``: chamber pressure (Pa abs), stroke (m), piston velocity (m/s), the
+integral of the angle error (rad s, closed loop with ki > 0) and the armature current (A, with the
+armature lag on).
+
+End stops hold: the integration runs in segments. Off the stops the full Eq. 9 applies and a
+terminal event stops the segment when the piston reaches y = 0 or y = stroke; the impact is
+inelastic (v = 0). On a stop the mechanical states are frozen and only the pneumatics (and the
+controller) evolve, until the net force away from the stop exceeds the static friction (a second
+event). The piston therefore never passes through a stop, and no stiff contact spring is needed.
+The smooth friction (tanh with a 5 mm/s scale) keeps the equations stiff (a pole near -5e3 1/s):
+LSODA is the default integrator.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
+from .aero import load_force, load_torque
+from .flow import gap_for_pressure, q_in, q_out, static_pressure
+from .linkage import check_assembly, dy_dtheta, y_of_theta
+from .metrics import step_metrics
+from .params import ServoParams
+from .results import METRIC_SERIES, SimResult
+from .scenario import Profile, Scenario
+from .torque_motor import current_for_gap, gap
+
+STATES = ("p2", "y", "v", "xi", "i")
+FREE, LOW, HIGH = 0, 1, 2
+_N_TABLE = 2001
+
+
+class ModelError(ValueError):
+    """A request the model cannot honour: unreachable target, impossible geometry, a run that
+    failed or exceeded its wall-time budget. The message says why."""
+
+
+@dataclass(frozen=True)
+class Context:
+    """Everything precomputed once per run: tables of the linkage inverse and the feed-forward."""
+
+    p: ServoParams
+    sc: Scenario
+    stroke: float
+    theta_grid: np.ndarray
+    y_grid: np.ndarray
+    iff_grid: np.ndarray
+    f_static: float
+    i_ff_target: float
+
+    def theta(self, y: Any) -> Any:
+        """Plate opening for stroke y (interpolated linkage inverse, exact at the table points)."""
+        return np.interp(y, self.y_grid, self.theta_grid)
+
+    def feedforward(self, theta_sp: Any) -> Any:
+        """Static current (A) holding theta_sp; clipped to 0..i_max where out of reach."""
+        return np.interp(theta_sp, self.theta_grid, self.iff_grid)
+
+
+def feedforward_current(theta: Any, p: ServoParams) -> Any:
+    """Current (A) that statically holds opening theta against spring, preload and load.
+
+    holding pressure (Eq. 9 at rest) -> gap (Q1 = Q2) -> current (Eq. 1). NaN where the current
+    would lie outside 0..i_max.
+    """
+    return current_for_gap(gap_for_pressure(holding_pressure(theta, p), p), p)
+
+
+def _profile_value(pr: Profile, t: Any) -> Any:
+    t = np.asarray(t, dtype=float)
+    if pr.shape == "ramp":
+        if pr.duration <= 0:
+            return np.where(t >= pr.t0, pr.end, pr.start)
+        return pr.start + (pr.end - pr.start) * np.clip((t - pr.t0) / pr.duration, 0.0, 1.0)
+    if pr.shape == "sine":
+        return np.where(
+            t >= pr.t0,
+            pr.offset + pr.amplitude * np.sin(2 * np.pi * pr.frequency * (t - pr.t0)),
+            pr.offset,
+        )
+    return np.interp(t, pr.times, pr.values)
+
+
+def make_context(p: ServoParams, sc: Scenario) -> Context:
+    """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
+    try:
+        check_assembly(p)
+    except ValueError as exc:
+        raise ModelError(str(exc)) from None
+    theta_grid = np.linspace(0.0, p.theta_max, _N_TABLE)
+    y_grid = y_of_theta(theta_grid, p)
+    raw = feedforward_current(theta_grid, p)
+    # out of reach below (the nozzle cannot vent enough: 0 mA) or above (i_max)
+    ph = holding_pressure(theta_grid, p)
+    p_lo = static_pressure(gap(0.0, p), p)
+    iff = np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
+    i_target = float("nan")
+    if sc.kind in ("feedforward_step", "angle_step"):
+        i_target = float(feedforward_current(sc.target, p))
+        if np.isnan(i_target):
+            p_hold = float(holding_pressure(sc.target, p))
+            p_hi = float(static_pressure(gap(p.i_max, p), p))
+            tdeg = np.rad2deg(sc.target)
+            raise ModelError(
+                f"target = {tdeg:g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA: it needs "
+                f"p2 = {(p_hold - p.p0) / 1e3:.1f} kPa gauge, and the valve gives "
+                f"{(p_lo - p.p0) / 1e3:.1f} .. {(p_hi - p.p0) / 1e3:.1f} kPa gauge"
+            )
+    return Context(p, sc, p.stroke_eff, theta_grid, y_grid, iff, static_friction(p), i_target)
+
+
+def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
+    """Commanded current (A), setpoint (rad) and integrator rate at time(s) t and state(s) x.
+
+    Vectorised: t of shape (n,) with x of shape (5, n) evaluates a whole run at once.
+    Closed loop: ``i = clip(i_ff(sp) + kp e + ki xi - kd dtheta/dt, 0, i_max)``, e = sp - theta;
+    the integrator stops while the current saturates in the direction of the error (clamping
+    anti-windup).
+    """
+    sc, p = ctx.sc, ctx.p
+    t = np.asarray(t, dtype=float)
+    before = t < sc.t_step
+    if sc.kind == "feedforward_step":
+        i = np.where(before, sc.initial_current, ctx.i_ff_target)
+        return i, np.full_like(t, sc.target), np.zeros_like(t)
+    if sc.kind == "current_step":
+        i = np.where(before, sc.initial_current, sc.current)
+        return i, np.full_like(t, np.nan), np.zeros_like(t)
+    if not sc.closed_loop:
+        assert sc.profile is not None
+        return _profile_value(sc.profile, t), np.full_like(t, np.nan), np.zeros_like(t)
+    sp = np.full_like(t, sc.target) if sc.kind == "angle_step" else _profile_value(sc.profile, t)  # type: ignore[arg-type]
+    y, v, xi = x[1], x[2], x[3]
+    theta = ctx.theta(y)
+    e = sp - theta
+    c = sc.controller
+    ff = ctx.feedforward(sp) if c.feedforward else 0.0
+    u = ff + c.kp * e + c.ki * xi - c.kd * v / dy_dtheta(theta, p)
+    i = np.clip(u, 0.0, p.i_max)
+    windup = ((u >= p.i_max) & (e > 0)) | ((u <= 0.0) & (e < 0))
+    dxi = np.where(windup | (c.ki == 0.0), 0.0, e)
+    if sc.kind == "angle_step":
+        i = np.where(before, sc.initial_current, i)
+        dxi = np.where(before, 0.0, dxi)
+    return i, sp, dxi
+
+
+def coil_current(t: Any, x: Any, ctx: Context) -> Any:
+    """The current through the coil: the armature state with the lag on, else the command."""
+    return x[4] if ctx.p.tau_tm > 0 else command(t, x, ctx)[0]
+
+
+def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
+    r"""Right-hand side dx/dt of the servo valve.
+
+    Chamber, isothermal fixed volume (the paper, Eq. 7): :math:`\dot p_2 = \frac{R T_2}{V}(Q_1 - Q_2)`.
+    Polytropic, growing volume (extension):
+    :math:`\dot p_2 = \frac{n R T_2}{V + A_1 y}(Q_1 - Q_2) - \frac{n p_2 A_1 \dot y}{V + A_1 y}`.
+    Piston: Eq. 9 (:func:`model.actuator.acceleration`), frozen on a stop.
+    """
+    p = ctx.p
+    p2, y, v, _xi, ia = x
+    i_cmd, _sp, dxi = command(t, x, ctx)
+    i_coil = ia if p.tau_tm > 0 else i_cmd
+    x1 = gap(i_coil, p)
+    net = q_in(p2, p) - q_out(p2, x1, p)
+    if p.chamber == "isothermal":
+        dp2 = p.R * p.T2 / p.V * net
+    else:
+        vol = p.V + p.A1 * y
+        dp2 = p.n_poly * (p.R * p.T2 * net - p2 * p.A1 * v) / vol
+    if mode == FREE:
+        dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p)
+    else:
+        dy, dv = 0.0, 0.0
+    di = (i_cmd - ia) / p.tau_tm if p.tau_tm > 0 else 0.0
+    return np.array([dp2, dy, dv, dxi, di], dtype=float)
+
+
+def _net_drive(x: np.ndarray, ctx: Context) -> float:
+    return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p))
+
+
+def _mode_at_rest(x: np.ndarray, ctx: Context) -> int:
+    """The mode of a piston at rest at state x (on a stop it stays unless forces overcome friction)."""
+    if x[1] <= 0.0 and _net_drive(x, ctx) <= ctx.f_static:
+        return LOW
+    if x[1] >= ctx.stroke and -_net_drive(x, ctx) <= ctx.f_static:
+        return HIGH
+    return FREE
+
+
+def initial_state(ctx: Context) -> np.ndarray:
+    """Unpressurised (p2 = p0, closed stop) or the static balance at the initial current."""
+    p, sc = ctx.p, ctx.sc
+    if sc.start == "unpressurised":
+        return np.array([p.p0, 0.0, 0.0, 0.0, sc.initial_current])
+    p2 = float(static_pressure(gap(sc.initial_current, p), p))
+    th = float(static_opening(p2, p))
+    return np.array([p2, float(y_of_theta(th, p)), 0.0, 0.0, sc.initial_current])
+
+
+def _events(ctx: Context, mode: int) -> list[Callable[..., float]]:
+    if mode == FREE:
+
+        def hit_low(t: float, x: np.ndarray) -> float:
+            return float(x[1])
+
+        def hit_high(t: float, x: np.ndarray) -> float:
+            return float(x[1] - ctx.stroke)
+
+        hit_low.terminal, hit_low.direction = True, -1  # type: ignore[attr-defined]
+        hit_high.terminal, hit_high.direction = True, 1  # type: ignore[attr-defined]
+        return [hit_low, hit_high]
+    sign = 1.0 if mode == LOW else -1.0
+
+    def release(t: float, x: np.ndarray) -> float:
+        return sign * _net_drive(x, ctx) - ctx.f_static
+
+    release.terminal, release.direction = True, 1  # type: ignore[attr-defined]
+    return [release]
+
+
+def time_grid(t_end: float, n_points: int | None = None, dt: float | None = None) -> np.ndarray:
+    """The output grid: ``n_points`` samples (default 601) or a step ``dt``, both ends included."""
+    if dt is not None:
+        n = round(t_end / dt) + 1
+        return np.linspace(0.0, (n - 1) * dt, n)
+    return np.linspace(0.0, t_end, 601 if n_points is None else n_points)
+
+
+def integrate(
+    ctx: Context, t_eval: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]], dict[str, Any]]:
+    """Integrate the hybrid system over ``t_eval``; returns (t, X (5, n), events, stats)."""
+    sc = ctx.sc
+    sv = sc.solver
+    atol = np.array([sv.atol[s] for s in STATES])
+    x = initial_state(ctx)
+    mode = _mode_at_rest(x, ctx)
+    t0, t_end = 0.0, float(t_eval[-1])
+    ts: list[np.ndarray] = []
+    xs: list[np.ndarray] = []
+    events: list[dict[str, Any]] = []
+    nfev, segments, stalls = 0, 0, 0
+    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
+    calls = [0]
+
+    def fun(t: float, xx: np.ndarray) -> np.ndarray:
+        calls[0] += 1
+        if deadline is not None and calls[0] % 200 == 0 and time.monotonic() > deadline:
+            raise ModelError(
+                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t:.4g} s"
+            )
+        return rhs(t, xx, ctx, mode)
+
+    options: dict[str, Any] = {"rtol": sv.rtol, "atol": atol}
+    if sv.max_step is not None:
+        options["max_step"] = sv.max_step
+    while t0 < t_end:
+        segments += 1
+        if segments > 2000 or stalls > 50:
+            raise ModelError(
+                "the piston chatters on an end stop (too many contacts); tighten the solver "
+                "tolerances or change the friction"
+            )
+        grid = t_eval[(t_eval >= t0) if not ts else (t_eval > t0)]
+        sol = solve_ivp(
+            fun, (t0, t_end), x, method=sv.method, t_eval=grid, events=_events(ctx, mode), **options
+        )
+        nfev += sol.nfev
+        if sol.status == -1:
+            raise ModelError(
+                f"the integrator failed at t = {sol.t[-1] if sol.t.size else t0:.4g} s: {sol.message}"
+            )
+        if sol.t.size:
+            ts.append(sol.t)
+            xs.append(sol.y)
+        if sol.status != 1:
+            break
+        # a terminal event: find which, reset the state, switch mode
+        te = None
+        for k, tk in enumerate(sol.t_events):
+            if tk.size:
+                te, xe, which = float(tk[0]), sol.y_events[k][0].copy(), k
+                break
+        assert te is not None
+        stalls = stalls + 1 if te - t0 < 1e-9 else 0
+        if mode == FREE:
+            xe[1] = 0.0 if which == 0 else ctx.stroke
+            xe[2] = 0.0
+            mode = _mode_at_rest(xe, ctx)
+            events.append({"t": te, "event": "closed stop" if which == 0 else "open stop"})
+        else:
+            events.append({"t": te, "event": "leaves closed stop" if mode == LOW else "leaves open stop"})
+            mode = FREE
+        t0, x = te, xe
+    t = np.concatenate(ts) if ts else np.array([0.0])
+    X = np.concatenate(xs, axis=1) if xs else x.reshape(-1, 1)
+    X[1] = np.clip(X[1], 0.0, ctx.stroke)
+    return t, X, events, {"nfev": int(nfev), "segments": segments}
+
+
+def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
+    """Every named series from the states, evaluated with the same functions as the ODE."""
+    p = ctx.p
+    p2, y, v = X[0], X[1], X[2]
+    theta = ctx.theta(y)
+    i_cmd, sp, _ = command(t, X, ctx)
+    i_coil = X[4] if p.tau_tm > 0 else np.asarray(i_cmd, dtype=float)
+    x1 = gap(i_coil, p)
+    return {
+        "p2": p2,
+        "Q1": np.asarray(q_in(p2, p)),
+        "Q2": np.asarray(q_out(p2, x1, p)),
+        "gap": np.asarray(x1),
+        "current": np.asarray(i_coil, dtype=float) * np.ones_like(t),
+        "y": y,
+        "v": v,
+        "theta": theta,
+        "F": np.asarray(load_force(theta, p)),
+        "M": np.asarray(load_torque(theta, p)),
+        "setpoint": np.asarray(sp, dtype=float) * np.ones_like(t),
+    }
+
+
+def simulate(
+    params: ServoParams | None = None,
+    scenario: Scenario | None = None,
+    *,
+    n_points: int | None = None,
+    dt: float | None = None,
+    t_eval: Any = None,
+) -> SimResult:
+    """Simulate the servo valve.
+
+    Parameters
+    ----------
+    params : ServoParams, optional
+        Defaults to the ``paper`` preset.
+    scenario : Scenario, optional
+        Defaults to the paper's ``feedforward_step`` to 80 deg over 3 s, unpressurised start.
+    n_points, dt, t_eval : optional
+        The output grid: ``n_points`` samples over 0..t_end (default 601), a step ``dt``, or
+        explicit times.
+
+    Returns
+    -------
+    SimResult
+        Series t, p2, Q1, Q2, gap, current, y, v, theta, F, M, setpoint, and metrics of p2, y
+        and theta. ``r.metrics["p2"].settling_time_2pct`` is the paper's "response time".
+
+    Raises
+    ------
+    ModelError
+        The target cannot be held within 0..i_max, the linkage cannot assemble, or the run failed.
+
+    Examples
+    --------
+    >>> r = simulate(ServoParams(), Scenario(kind="feedforward_step", target="80 deg", t_end=3.0))
+    >>> round(r.metrics["p2"].settling_time_2pct, 2)
+    0.63
+    """
+    p = ServoParams() if params is None else params
+    sc = Scenario() if scenario is None else scenario
+    ctx = make_context(p, sc)
+    grid = np.asarray(t_eval, dtype=float) if t_eval is not None else time_grid(sc.t_end, n_points, dt)
+    t, X, events, stats = integrate(ctx, grid)
+    series = series_of(t, X, ctx)
+    if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
+        raise ModelError("the run produced non-finite values; check the parameters and tolerances")
+    metrics = {k: step_metrics(t, series[k], t_step=sc.t_step) for k in METRIC_SERIES}
+    return SimResult(t=t, series=series, metrics=metrics, params=p, scenario=sc, events=events, stats=stats)
