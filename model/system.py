@@ -16,12 +16,13 @@ LSODA is the default integrator.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
+from scipy.optimize import brentq
 
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import load_force, load_torque
@@ -237,34 +238,56 @@ def time_grid(t_end: float, n_points: int | None = None, dt: float | None = None
     return np.linspace(0.0, t_end, 601 if n_points is None else n_points)
 
 
-def integrate(
-    ctx: Context, t_eval: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]], dict[str, Any]]:
-    """Integrate the hybrid system over ``t_eval``; returns (t, X (5, n), events, stats)."""
-    sc = ctx.sc
-    sv = sc.solver
+_METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": DOP853}
+CHUNK_SAMPLES = 50  # samples per yielded chunk (a chunk also ends at the end of the run)
+
+
+def _crossed(g0: float, g1: float, direction: int) -> bool:
+    """scipy's rule: a zero crossing from g0 to g1 in ``direction`` (+1 up, -1 down)."""
+    up = g0 <= 0 <= g1
+    down = g0 >= 0 >= g1
+    return up if direction > 0 else down
+
+
+def integrate_iter(
+    ctx: Context, t_eval: np.ndarray, events: list[dict[str, Any]], stats: dict[str, Any]
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Integrate the hybrid system, yielding ``(t, X)`` chunks of the output grid as the
+    integrator passes them (X has shape (5, n)). End-stop contacts and releases are appended to
+    ``events``, solver statistics to ``stats``.
+
+    The integrator (scipy's LSODA by default) is stepped directly; samples come from its dense
+    output, events are located on it with Brent's method, so the samples do not depend on how
+    they are chunked.
+    """
+    sv = ctx.sc.solver
     atol = np.array([sv.atol[s] for s in STATES])
     x = initial_state(ctx)
     mode = _mode_at_rest(x, ctx)
     t0, t_end = 0.0, float(t_eval[-1])
-    ts: list[np.ndarray] = []
-    xs: list[np.ndarray] = []
-    events: list[dict[str, Any]] = []
-    nfev, segments, stalls = 0, 0, 0
     deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
-    calls = [0]
+    nfev = segments = stalls = 0
+    k = 0  # next output sample
+    buf_t: list[float] = []
+    buf_x: list[np.ndarray] = []
 
-    def fun(t: float, xx: np.ndarray) -> np.ndarray:
-        calls[0] += 1
-        if deadline is not None and calls[0] % 200 == 0 and time.monotonic() > deadline:
-            raise ModelError(
-                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t:.4g} s"
-            )
-        return rhs(t, xx, ctx, mode)
+    def emit(upto: float, interp: Callable[[float], np.ndarray], inclusive: bool = True) -> None:
+        nonlocal k
+        while k < len(t_eval) and (t_eval[k] <= upto if inclusive else t_eval[k] < upto):
+            buf_t.append(float(t_eval[k]))
+            buf_x.append(np.asarray(interp(float(t_eval[k])), dtype=float))
+            k += 1
 
-    options: dict[str, Any] = {"rtol": sv.rtol, "atol": atol}
-    if sv.max_step is not None:
-        options["max_step"] = sv.max_step
+    def flush(force: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+        if buf_t and (force or len(buf_t) >= CHUNK_SAMPLES):
+            X = np.array(buf_x).T
+            X[1] = np.clip(X[1], 0.0, ctx.stroke)
+            out = (np.array(buf_t), X)
+            buf_t.clear()
+            buf_x.clear()
+            return out
+        return None
+
     while t0 < t_end:
         segments += 1
         if segments > 2000 or stalls > 50:
@@ -272,27 +295,54 @@ def integrate(
                 "the piston chatters on an end stop (too many contacts); tighten the solver "
                 "tolerances or change the friction"
             )
-        grid = t_eval[(t_eval >= t0) if not ts else (t_eval > t0)]
-        sol = solve_ivp(
-            fun, (t0, t_end), x, method=sv.method, t_eval=grid, events=_events(ctx, mode), **options
-        )
-        nfev += sol.nfev
-        if sol.status == -1:
-            raise ModelError(
-                f"the integrator failed at t = {sol.t[-1] if sol.t.size else t0:.4g} s: {sol.message}"
-            )
-        if sol.t.size:
-            ts.append(sol.t)
-            xs.append(sol.y)
-        if sol.status != 1:
-            break
-        # a terminal event: find which, reset the state, switch mode
-        te = None
-        for k, tk in enumerate(sol.t_events):
-            if tk.size:
-                te, xe, which = float(tk[0]), sol.y_events[k][0].copy(), k
+        seg_mode = mode
+
+        def fun(t: float, xx: np.ndarray, _m: int = seg_mode) -> np.ndarray:
+            return rhs(t, xx, ctx, _m)
+
+        options: dict[str, Any] = {"rtol": sv.rtol, "atol": atol}
+        if sv.max_step is not None:
+            options["max_step"] = sv.max_step
+        solver = _METHODS[sv.method](fun, t0, x, t_end, **options)
+        evs = _events(ctx, mode)
+        x_start = x.copy()
+        emit(t0, lambda _t, _x=x_start: _x)
+        g = [e(t0, x) for e in evs]
+        hit = None
+        while solver.status == "running":
+            t_old = solver.t
+            solver.step()
+            if solver.status == "failed":
+                raise ModelError(f"the integrator failed at t = {solver.t:.4g} s: {solver.message}")
+            if deadline is not None and time.monotonic() > deadline:
+                raise ModelError(
+                    f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {solver.t:.4g} s"
+                )
+            dense = solver.dense_output()
+            g_new = [e(solver.t, solver.y) for e in evs]
+            roots = []
+            for j, e in enumerate(evs):
+                if _crossed(g[j], g_new[j], e.direction):  # type: ignore[attr-defined]
+                    if g[j] == 0.0:
+                        roots.append((t_old, j))
+                    else:
+                        tr = brentq(lambda tt, _e=e, _d=dense: _e(tt, _d(tt)), t_old, solver.t, xtol=1e-12)
+                        roots.append((tr, j))
+            g = g_new
+            if roots:
+                hit = min(roots)
+                emit(hit[0], dense)
                 break
-        assert te is not None
+            t_now, y_now = solver.t, solver.y.copy()
+            emit(t_now, lambda tt, _d=dense, _t=t_now, _y=y_now: _y if tt == _t else _d(tt))
+            chunk = flush()
+            if chunk is not None:
+                yield chunk
+        nfev += solver.nfev
+        if hit is None:
+            break
+        te, which = hit
+        xe = np.asarray(dense(te), dtype=float).copy()
         stalls = stalls + 1 if te - t0 < 1e-9 else 0
         if mode == FREE:
             xe[1] = 0.0 if which == 0 else ctx.stroke
@@ -303,10 +353,10 @@ def integrate(
             events.append({"t": te, "event": "leaves closed stop" if mode == LOW else "leaves open stop"})
             mode = FREE
         t0, x = te, xe
-    t = np.concatenate(ts) if ts else np.array([0.0])
-    X = np.concatenate(xs, axis=1) if xs else x.reshape(-1, 1)
-    X[1] = np.clip(X[1], 0.0, ctx.stroke)
-    return t, X, events, {"nfev": int(nfev), "segments": segments}
+    chunk = flush(force=True)
+    if chunk is not None:
+        yield chunk
+    stats.update(nfev=int(nfev), segments=segments)
 
 
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
@@ -332,6 +382,77 @@ def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarra
     }
 
 
+class Simulation:
+    """One run, consumed chunk by chunk as the integrator advances (for streaming), or whole.
+
+    >>> run = Simulation(ServoParams(), Scenario(t_end=0.5))
+    >>> sum(len(c["t"]) for c in run)
+    601
+    >>> round(run.result().metrics["p2"].final_value)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        params: ServoParams | None = None,
+        scenario: Scenario | None = None,
+        *,
+        n_points: int | None = None,
+        dt: float | None = None,
+        t_eval: Any = None,
+    ) -> None:
+        self.params = ServoParams() if params is None else params
+        self.scenario = Scenario() if scenario is None else scenario
+        self.ctx = make_context(self.params, self.scenario)
+        self.t_eval = (
+            np.asarray(t_eval, dtype=float)
+            if t_eval is not None
+            else time_grid(self.scenario.t_end, n_points, dt)
+        )
+        self.events: list[dict[str, Any]] = []
+        self.stats: dict[str, Any] = {}
+        self._t: list[np.ndarray] = []
+        self._x: list[np.ndarray] = []
+        self._iter = integrate_iter(self.ctx, self.t_eval, self.events, self.stats)
+
+    def __iter__(self) -> Iterator[dict[str, np.ndarray]]:
+        """Yield chunks ``{"t": ..., "p2": ..., ...}`` of every series (SI)."""
+        for t, X in self._iter:
+            series = series_of(t, X, self.ctx)
+            if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
+                raise ModelError("the run produced non-finite values; check the parameters and tolerances")
+            self._t.append(t)
+            self._x.append(X)
+            yield {"t": t, **series}
+
+    def result(self) -> SimResult:
+        """The whole run (integrating whatever has not been consumed yet), with metrics."""
+        for _ in self:
+            pass
+        t = np.concatenate(self._t)
+        X = np.concatenate(self._x, axis=1)
+        series = series_of(t, X, self.ctx)
+        metrics = {k: step_metrics(t, series[k], t_step=self.scenario.t_step) for k in METRIC_SERIES}
+        return SimResult(
+            t=t,
+            series=series,
+            metrics=metrics,
+            params=self.params,
+            scenario=self.scenario,
+            events=self.events,
+            stats=self.stats,
+        )
+
+
+def iter_simulation(
+    params: ServoParams | None = None, scenario: Scenario | None = None, **grid: Any
+) -> Simulation:
+    """A :class:`Simulation` to iterate over: chunks of samples as the integrator advances.
+
+    The chunks concatenate to exactly the series of :func:`simulate` for the same inputs.
+    """
+    return Simulation(params, scenario, **grid)
+
+
 def simulate(
     params: ServoParams | None = None,
     scenario: Scenario | None = None,
@@ -350,7 +471,7 @@ def simulate(
         Defaults to the paper's ``feedforward_step`` to 80 deg over 3 s, unpressurised start.
     n_points, dt, t_eval : optional
         The output grid: ``n_points`` samples over 0..t_end (default 601), a step ``dt``, or
-        explicit times.
+        explicit times (increasing, from 0).
 
     Returns
     -------
@@ -369,13 +490,4 @@ def simulate(
     >>> round(r.metrics["p2"].settling_time_2pct, 2)
     0.63
     """
-    p = ServoParams() if params is None else params
-    sc = Scenario() if scenario is None else scenario
-    ctx = make_context(p, sc)
-    grid = np.asarray(t_eval, dtype=float) if t_eval is not None else time_grid(sc.t_end, n_points, dt)
-    t, X, events, stats = integrate(ctx, grid)
-    series = series_of(t, X, ctx)
-    if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
-        raise ModelError("the run produced non-finite values; check the parameters and tolerances")
-    metrics = {k: step_metrics(t, series[k], t_step=sc.t_step) for k in METRIC_SERIES}
-    return SimResult(t=t, series=series, metrics=metrics, params=p, scenario=sc, events=events, stats=stats)
+    return Simulation(params, scenario, n_points=n_points, dt=dt, t_eval=t_eval).result()
