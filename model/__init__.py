@@ -11,7 +11,7 @@ from .metrics import StepMetrics, step_metrics
 from .params import PRESETS, ServoParams
 from .results import SERIES, SimResult
 from .scenario import Controller, Profile, Scenario, Solver
-from .system import ModelError, feedforward_current, simulate
+from .system import ModelError, Simulation, feedforward_current, iter_simulation, simulate
 
 __all__ = [
     "PRESETS",
@@ -22,9 +22,11 @@ __all__ = [
     "Scenario",
     "ServoParams",
     "SimResult",
+    "Simulation",
     "Solver",
     "StepMetrics",
     "feedforward_current",
+    "iter_simulation",
     "simulate",
     "step_metrics",
 ]
