@@ -155,7 +155,7 @@ def test_joints_keep_link_lengths(theta):
 
 
 def test_linkage_that_cannot_assemble_is_refused():
-    with pytest.raises(ValueError, match="cannot assemble|locks"):
+    with pytest.raises(ValueError, match=r"cannot assemble|locks"):
         check_assembly(ServoParams(l1="20 mm", l2="25 mm"))
 
 

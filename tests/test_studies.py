@@ -1,0 +1,74 @@
+"""Sweeps, Monte Carlo, static curves and the whole-system linearisation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from model import Scenario, ServoParams
+from model.linearize import linearize
+from model.static import CURVES, static_curve
+from model.sweeps import apply_case, grid_cases, monte_carlo_cases, run_study
+
+P = ServoParams()
+
+
+def test_grid_and_hold_n():
+    cases = grid_cases({"V": ["25 mL", "50 mL"], "d1": ["0.75 mm", "1 mm", "1.25 mm"]})
+    assert len(cases) == 6
+    q = apply_case(P, {"d1": 0.5e-3}, hold=["n"])
+    assert q.n == pytest.approx(P.n) and q.d2 == pytest.approx(0.7e-3, rel=1e-3)
+    with pytest.raises(ValueError, match="not a parameter"):
+        grid_cases({"nope": [1]})
+
+
+def test_monte_carlo_reproducible_and_within_tolerance():
+    tol = {"p1": {"dist": "uniform", "half_width": "10 kPa"}, "T2": {"dist": "normal", "sigma": "5 K"}}
+    a = monte_carlo_cases(P, tol, 200, seed=1)
+    assert a == monte_carlo_cases(P, tol, 200, seed=1)
+    p1 = np.array([c["p1"] for c in a])
+    assert np.all(np.abs(p1 - P.p1) <= 10e3) and np.ptp(p1) > 15e3
+    t2 = np.array([c["T2"] for c in a])
+    assert np.std(t2) == pytest.approx(5.0, rel=0.2)
+
+
+def test_run_study_rows_and_failed_case():
+    rows = run_study(P, Scenario(t_end=2.0), [{"d1": 1e-3}, {"d1": 0.25e-3}], hold=["n"])
+    assert rows[0]["ok"] and rows[0]["p2.settling_time_2pct"] == pytest.approx(0.632, rel=0.05)
+    assert not rows[1]["ok"] and "cannot be held" in rows[1]["error"]
+    assert [r["case"] for r in rows] == [0, 1]
+
+
+@pytest.mark.parametrize("name", CURVES)
+def test_static_curves(name):
+    c = static_curve(name, P)
+    lengths = {len(v) for v in c.columns.values()}
+    assert len(lengths) == 1 and all(np.all(np.isfinite(v)) for v in c.columns.values())
+    assert set(c.units) == set(c.columns)
+
+
+def test_linearisation_stable_before_peak_unstable_after():
+    lo = linearize(P, math.radians(50))
+    assert np.all(lo.poles().real < 0)
+    assert lo.poles().real.min() < -3000  # the smoothed friction's fast pole
+    hi = linearize(P, math.radians(80))
+    assert np.any(hi.poles().real > 0)  # past the holding-pressure peak
+    assert hi.eq8["tau"] == pytest.approx(0.15, abs=0.01)
+
+
+def test_linearisation_matches_small_step():
+    """The linear model's static gain d(theta)/d(i) equals the static chain's slope."""
+    from model.actuator import static_opening
+    from model.flow import static_pressure
+    from model.torque_motor import gap
+
+    lin = linearize(P, math.radians(50))
+    num, den = lin.transfer_function("theta")
+    dc = num[-1] / den[-1]
+    h = 1e-5
+    chain = [static_opening(static_pressure(gap(lin.current + s, P), P), P) for s in (-h, h)]
+    assert dc == pytest.approx((chain[1] - chain[0]) / (2 * h), rel=0.02)
+    bode = lin.bode("theta")
+    assert bode["mag_db"].shape == bode["w"].shape
+    m = lin.margins()
+    assert m["phase_margin_deg"] is not None and m["phase_margin_deg"] > 0
