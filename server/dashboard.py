@@ -2,20 +2,91 @@
 
 ``setup(app, settings)`` adds the page's routes; ``running(app, settings)`` is entered by the app's
 lifespan and starts and stops the scene server.
+
+Routes added here:
+
+``GET /``
+    the dashboard page, ``frontend_assets/index.html``.
+``GET /assets/{path}``
+    the page's scripts, styles and vendored libraries, from ``frontend_assets/`` only.
+``GET /viser/``
+    the installed viser package's client page (never a copy: client and server versions must match).
+``WS /viser``
+    a relay to the viser server on 127.0.0.1, passing its ``viser-v<version>`` subprotocol on and
+    checking the Origin. The relay tags the upstream connection with the browser's scene session so
+    that each page gets its own scene (see :mod:`server.scene`).
+``WS /dashboard/scene``
+    the page's side of its scene: the page sends the run it shows and the time it is at (or the live
+    state); the scene's own controls send commands back.
+
+How a page and its viser client are linked: the page picks a random session id, puts it in the
+iframe's address (``/viser/?session=<id>``) and in a cookie ``apu_scene`` scoped to ``/viser``; the
+relay reads the id from the websocket's query or, failing that, the cookie, and connects upstream to
+``ws://127.0.0.1:<port>/?session=<id>``, which the scene reads when viser reports the new client.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import json
+import logging
+import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+from urllib.parse import quote, urlsplit
 
-from fastapi import FastAPI
-from fastapi.responses import FileResponse
+from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi.responses import FileResponse, RedirectResponse, Response
 
 from .settings import Settings
 
-ASSETS = Path(__file__).resolve().parent.parent / "frontend_assets"
+ASSETS = (Path(__file__).resolve().parent.parent / "frontend_assets").resolve()
+SESSION_COOKIE = "apu_scene"
+_SID = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
+log = logging.getLogger(__name__)
+
+
+def viser_client_index() -> Path:
+    """The installed viser package's single-file client page."""
+    import viser
+
+    return Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+
+
+def viser_subprotocol() -> str:
+    import viser
+
+    return f"viser-v{viser.__version__}"
+
+
+def session_id(value: str | None) -> str | None:
+    """A well-formed session id, or None (ids are random, URL-safe, 8..64 characters)."""
+    return value if value and _SID.match(value) else None
+
+
+def origin_allowed(origin: str | None, host: str | None, settings: Settings) -> bool:
+    """A websocket's Origin must be the server's own host or one of ``settings.allowed_origins``.
+
+    A missing Origin (a non-browser client) is allowed: the check protects browsers from other
+    sites' pages, which always send one.
+    """
+    if origin is None:
+        return True
+    if origin in settings.allowed_origins:
+        return True
+    parts = urlsplit(origin)
+    return bool(host) and parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
+
+
+def _asset_path(path: str) -> Path:
+    """Resolve ``path`` inside frontend_assets/, refusing anything that leaves it."""
+    target = (ASSETS / path).resolve()
+    if not target.is_relative_to(ASSETS) or not target.is_file():
+        raise HTTPException(status_code=404, detail="Not Found")
+    return target
 
 
 def setup(app: FastAPI, settings: Settings) -> None:
@@ -23,10 +94,195 @@ def setup(app: FastAPI, settings: Settings) -> None:
 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
-        return FileResponse(ASSETS / "index.html")
+        return FileResponse(ASSETS / "index.html", headers={"Cache-Control": "no-cache"})
+
+    @app.get("/assets/{path:path}", include_in_schema=False)
+    def asset(path: str) -> FileResponse:
+        return FileResponse(_asset_path(path), headers={"Cache-Control": "no-cache"})
+
+    @app.get("/viser", include_in_schema=False)
+    def viser_redirect(request: Request) -> RedirectResponse:
+        query = request.url.query
+        return RedirectResponse("/viser/" + (f"?{query}" if query else ""), status_code=307)
+
+    @app.get("/viser/", include_in_schema=False)
+    def viser_page() -> Response:
+        if not settings.viser:
+            return Response(
+                "the 3D scene is switched off (APU_SERVO_VISER=false)",
+                status_code=503,
+                media_type="text/plain",
+            )
+        return FileResponse(viser_client_index(), media_type="text/html")
+
+    @app.websocket("/viser")
+    async def viser_relay(ws: WebSocket) -> None:
+        await _relay(ws, app, settings)
+
+    @app.websocket("/dashboard/scene")
+    async def scene_channel(ws: WebSocket) -> None:
+        await _scene_channel(ws, app, settings)
+
+
+async def _relay(ws: WebSocket, app: FastAPI, settings: Settings) -> None:
+    """Relay one viser client's websocket to the viser server on 127.0.0.1, frames both ways."""
+    import websockets
+
+    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
+        await ws.close(code=1008, reason="origin not allowed")
+        return
+    port = getattr(app.state, "viser_port", None)
+    if port is None:
+        await ws.close(code=1011, reason="the 3D scene is not running")
+        return
+    proto = viser_subprotocol()
+    offered = [p.strip() for p in ws.headers.get("sec-websocket-protocol", "").split(",") if p.strip()]
+    sid = session_id(ws.query_params.get("session")) or session_id(ws.cookies.get(SESSION_COOKIE))
+    upstream_url = f"ws://127.0.0.1:{port}/" + (f"?session={quote(sid)}" if sid else "")
+    # Offer the client's own protocol upstream: on a version mismatch viser closes with 1002 and
+    # says why, which the client shows.
+    upstream_protocols = [p for p in offered if p.startswith("viser-v")] or [proto]
+    try:
+        upstream = await websockets.connect(
+            upstream_url,
+            subprotocols=upstream_protocols,  # type: ignore[arg-type]
+            max_size=None,
+            compression=None,
+            open_timeout=5,
+        )
+    except Exception as exc:  # viser not reachable: tell the client, do not crash the app
+        log.warning("viser relay: upstream connect failed: %s", exc)
+        await ws.close(code=1011, reason="the 3D scene is not reachable")
+        return
+    await ws.accept(subprotocol=upstream.subprotocol)
+
+    async def down() -> None:  # viser -> browser
+        async for msg in upstream:
+            if isinstance(msg, bytes):
+                await ws.send_bytes(msg)
+            else:
+                await ws.send_text(msg)
+
+    async def up() -> None:  # browser -> viser
+        while True:
+            msg = await ws.receive()
+            if msg["type"] == "websocket.disconnect":
+                return
+            if msg.get("bytes") is not None:
+                await upstream.send(msg["bytes"])
+            elif msg.get("text") is not None:
+                await upstream.send(msg["text"])
+
+    tasks = [asyncio.create_task(down()), asyncio.create_task(up())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for t in tasks:
+            t.cancel()
+        for t in tasks:
+            with contextlib.suppress(BaseException):
+                await t
+        with contextlib.suppress(Exception):
+            await upstream.close()
+        with contextlib.suppress(Exception):
+            await ws.close()
+
+
+async def _scene_channel(ws: WebSocket, app: FastAPI, settings: Settings) -> None:
+    """The page's link to its own scene: it sends its run, time and live state; gets commands back.
+
+    Messages from the page (JSON): ``{"type": "run", "params": {...SI}, "series": {"t": [...],
+    "theta": [...], "p2": [...], "y": [...], "current": [...], "F": [...], "gap": [...]}}``,
+    ``{"type": "time", "t": 1.25}``, ``{"type": "state", "theta", "p2", "y", ...}`` (live mode).
+    To the page: ``{"type": "hello", "clients": n}`` when scene clients come and go, and
+    ``{"type": "command", "action": "play" | "pause" | "restart"}`` from the scene's own buttons.
+    """
+    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
+        await ws.close(code=1008, reason="origin not allowed")
+        return
+    hub = getattr(app.state, "scene_hub", None)
+    sid = session_id(ws.query_params.get("session"))
+    if hub is None or sid is None:
+        await ws.accept()
+        await ws.send_json(
+            {
+                "type": "error",
+                "detail": "the 3D scene is not running"
+                if hub is None
+                else "a session id (8..64 of A-Z a-z 0-9 _ -) is required",
+            }
+        )
+        await ws.close(code=1008 if sid is None else 1011)
+        return
+    await ws.accept()
+    loop = asyncio.get_running_loop()
+    outbox: asyncio.Queue[dict[str, Any]] = asyncio.Queue(maxsize=64)
+
+    def notify(msg: dict[str, Any]) -> None:  # called from viser's threads
+        def put() -> None:
+            with contextlib.suppress(asyncio.QueueFull):
+                outbox.put_nowait(msg)
+
+        loop.call_soon_threadsafe(put)
+
+    session = hub.open(sid, notify)
+
+    async def sender() -> None:
+        while True:
+            await ws.send_json(await outbox.get())
+
+    send_task = asyncio.create_task(sender())
+    try:
+        while True:
+            raw = await ws.receive_text()
+            if len(raw) > 4_000_000:
+                await ws.send_json({"type": "error", "detail": "message too large (4 MB at most)"})
+                continue
+            try:
+                msg = json.loads(raw)
+                session.handle(msg)
+            except (ValueError, TypeError, KeyError) as exc:
+                await ws.send_json({"type": "error", "detail": f"bad scene message: {exc}"})
+    except WebSocketDisconnect:
+        pass
+    finally:
+        send_task.cancel()
+        with contextlib.suppress(BaseException):
+            await send_task
+        hub.close(sid, notify)
 
 
 @contextmanager
 def running(app: FastAPI, settings: Settings) -> Iterator[None]:
-    """Start the scene server for the app's lifetime (nothing yet)."""
-    yield
+    """Start the scene server (viser on 127.0.0.1) for the app's lifetime, and stop it after."""
+    app.state.viser_port = None
+    app.state.scene_hub = None
+    if not settings.viser:
+        yield
+        return
+    import viser
+
+    from .scene import SceneHub
+
+    server = viser.ViserServer(host="127.0.0.1", port=settings.viser_port, verbose=False)
+    try:
+        got = server.get_port()
+        # viser silently moves to the next port when the one asked for is busy: refuse that, so a
+        # second instance cannot end up serving another's scene.
+        if settings.viser_port != 0 and got != settings.viser_port:
+            raise RuntimeError(
+                f"viser asked for port {settings.viser_port} on 127.0.0.1 but got {got} "
+                "(is another instance running?)"
+            )
+        hub = SceneHub(server)
+        hub.start()
+        app.state.viser_port = got
+        app.state.scene_hub = hub
+        try:
+            yield
+        finally:
+            hub.stop()
+            app.state.viser_port = None
+            app.state.scene_hub = None
+    finally:
+        server.stop()

@@ -1,0 +1,769 @@
+"""The 3D scene of the servo valve (viser), one run per browser page.
+
+The drawing is true to scale where the parameters give a size: the crank l2, the connecting rod l1
+and the piston pin's lateral offset come from :func:`model.linkage.joints` at each frame (so the
+drawing cannot drift from the physics), the piston's bore from A1, its stroke from the linkage, the
+control chamber's length from V/A1 (+ y). The duct bore is not a parameter: it is drawn 100 mm.
+The fixed orifice, the chamber's connection and the nozzle-baffle are a schematic beside the
+cylinder, magnified (the gap is a tenth of a millimetre).
+
+World axes: the mechanism's plane is z = 0 with the model's x (the stroke axis, parallel to the duct
+axis) and y; the plate shaft is the z axis and runs down into the duct, which lies below along x.
+
+Threads: viser's callbacks and the page's channel only set a session's inputs under its lock; one
+render thread reads them and draws every client whose inputs changed, inside ``client.atomic()``
+(each client has its own scene, so the per-client form of ``server.atomic()``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
+
+from model import ServoParams
+from model.aero import load_force
+from model.linkage import joints, y_of_theta
+
+log = logging.getLogger(__name__)
+
+DUCT_R = 0.05  # duct bore / 2 (m); not a model parameter, drawn at a plausible 100 mm
+FPS = 30.0
+SERIES_KEYS = ("theta", "p2", "y", "current", "F", "gap", "setpoint", "v")
+
+
+# --- small geometry helpers -----------------------------------------------------------------------
+def quat_z_to(d: np.ndarray) -> np.ndarray:
+    """wxyz quaternion turning the +z axis onto the direction ``d`` (viser's cylinders run along z)."""
+    d = np.asarray(d, dtype=float)
+    n = np.linalg.norm(d)
+    if n < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    d = d / n
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(np.dot(z, d))
+    if c < -0.999999:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    axis = np.cross(z, d)
+    w = 1.0 + c
+    q = np.array([w, *axis])
+    return q / np.linalg.norm(q)
+
+
+def quat_about_z(angle: float) -> np.ndarray:
+    return np.array([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)])
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def pressure_colour(p2_gauge: float, full_scale: float) -> tuple[int, int, int]:
+    """Blue (ambient) through yellow to red (supply) for the chamber's gauge pressure."""
+    s = min(max(p2_gauge / max(full_scale, 1.0), 0.0), 1.0)
+    stops = [(0.0, (40, 90, 200)), (0.5, (250, 210, 60)), (1.0, (215, 40, 40))]
+    for (s0, c0), (s1, c1) in itertools.pairwise(stops):
+        if s <= s1:
+            f = (s - s0) / (s1 - s0)
+            return tuple(round(a + f * (b - a)) for a, b in zip(c0, c1, strict=True))  # type: ignore[return-value]
+    return stops[-1][1]
+
+
+def _p3(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
+    return np.array([float(xy[0]), float(xy[1]), z])
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Sizes of the drawing, from the parameters (m)."""
+
+    params: ServoParams
+    bore_r: float  # piston radius from A1
+    stroke: float
+    e: float  # lateral offset of the stroke axis
+    rod_len: float  # piston rod, pin C to the piston's middle
+    piston_t: float
+    head_x: float  # rod-end head of the cylinder (spring seat)
+    end_x: float  # closed end of the cylinder (control chamber side)
+    duct_z: float
+
+    @classmethod
+    def of(cls, p: ServoParams) -> Geometry:
+        bore_r = math.sqrt(p.A1 / math.pi)
+        stroke = float(p.stroke_eff)
+        j0 = joints(0.0, p)
+        cx0 = float(j0["piston_pin"][0])
+        e = float(j0["piston_pin"][1])
+        piston_t = 0.012
+        rod_len = stroke + 0.035
+        xp_closed = cx0 + rod_len
+        head_x = cx0 - stroke + rod_len - piston_t / 2 - 0.012
+        end_x = xp_closed + piston_t / 2 + p.V / p.A1
+        return cls(
+            p, bore_r, stroke, e, rod_len, piston_t, head_x, end_x, duct_z=-(DUCT_R + max(0.03, abs(e) * 0.2))
+        )
+
+
+def camera_for(g: Geometry) -> tuple[np.ndarray, np.ndarray]:
+    """A three-quarter view of the whole mechanism: (position, look_at)."""
+    look_at = np.array([0.4 * g.end_x + 0.02, g.e * 0.5, g.duct_z * 0.5])
+    return look_at + np.array([-0.03, -0.24, 0.27]), look_at
+
+
+@dataclass
+class Frame:
+    """What one picture shows (SI)."""
+
+    t: float = 0.0
+    theta: float = 0.0
+    p2: float = 101.325e3
+    y: float = 0.0
+    current: float = 0.0
+    F: float = 0.0
+    gap: float = 0.095e-3
+    setpoint: float | None = None
+
+
+@dataclass
+class View:
+    duct: bool = True
+    schematic: bool = True
+    labels: bool = True
+    arrow_mm_per_n: float = 1.0
+    reset_camera: bool = False
+
+
+class ClientScene:
+    """The nodes of one viser client's scene and how a frame moves them."""
+
+    def __init__(self, client: Any, geom: Geometry, session: SceneSession) -> None:
+        self.client = client
+        self.session = session
+        self.geom = geom
+        self.drawn_version = -1
+        self.drawn_view: View | None = None
+        self._build_gui()
+        self._build_scene()
+
+    # --- GUI: the callbacks only set the session's inputs under its lock --------------------------
+    def _build_gui(self) -> None:
+        gui = self.client.gui
+        s = self.session
+        with gui.add_folder("Playback"):
+            b_play = gui.add_button("Play")
+            b_pause = gui.add_button("Pause")
+            b_restart = gui.add_button("Restart")
+        with gui.add_folder("View"):
+            c_duct = gui.add_checkbox("Duct and plate", initial_value=True)
+            c_schem = gui.add_checkbox("Schematic", initial_value=True)
+            c_labels = gui.add_checkbox("Labels", initial_value=True)
+            s_arrow = gui.add_slider("Load arrow mm/N", min=0.0, max=3.0, step=0.1, initial_value=1.0)
+            b_cam = gui.add_button("Reset camera")
+        with gui.add_folder("Readout"):
+            self.gui_readout = gui.add_markdown("waiting for a run")
+
+        b_play.on_click(lambda _: s.command("play"))
+        b_pause.on_click(lambda _: s.command("pause"))
+        b_restart.on_click(lambda _: s.command("restart"))
+
+        def view_setter(attr: str, handle: Any) -> Callable[[Any], None]:
+            def cb(_: Any) -> None:
+                with s.lock:
+                    setattr(s.view, attr, handle.value)
+                    s.version += 1
+
+            return cb
+
+        c_duct.on_update(view_setter("duct", c_duct))
+        c_schem.on_update(view_setter("schematic", c_schem))
+        c_labels.on_update(view_setter("labels", c_labels))
+        s_arrow.on_update(view_setter("arrow_mm_per_n", s_arrow))
+
+        def reset_cam(_: Any) -> None:
+            with s.lock:
+                s.view.reset_camera = True
+                s.version += 1
+
+        b_cam.on_click(reset_cam)
+
+    def set_camera(self) -> None:
+        position, look_at = camera_for(self.geom)
+        self.client.camera.look_at = look_at
+        self.client.camera.position = position
+
+    # --- the scene -----------------------------------------------------------------------------
+    def _build_scene(self) -> None:
+        sc = self.client.scene
+        g = self.geom
+        p = g.params
+        sc.set_up_direction("+z")
+        with contextlib.suppress(Exception):
+            sc.remove_by_name("/apu")  # a rebuild after new geometry
+        steel, dark = (170, 175, 185), (70, 75, 85)
+        # duct and plate
+        self.duct = sc.add_cylinder(
+            "/apu/duct",
+            radius=DUCT_R,
+            height=0.26,
+            color=(120, 170, 230),
+            opacity=0.18,
+            side="double",
+            wxyz=quat_z_to(np.array([1, 0, 0])),
+            position=(0.0, 0.0, g.duct_z),
+            cast_shadow=False,
+        )
+        self.plate = sc.add_frame("/apu/plate", show_axes=False, position=(0.0, 0.0, g.duct_z))
+        sc.add_cylinder(
+            "/apu/plate/disc",
+            radius=DUCT_R * 0.97,
+            height=0.003,
+            color=(200, 120, 40),
+            wxyz=quat_z_to(np.array([1, 0, 0])),
+        )
+        top = 0.012
+        sc.add_cylinder(
+            "/apu/shaft",
+            radius=0.004,
+            height=top - (g.duct_z - DUCT_R),
+            color=dark,
+            position=(0.0, 0.0, 0.5 * (top + g.duct_z - DUCT_R)),
+        )
+        # crank O-B: a frame turning about the shaft by theta + b0
+        self.crank = sc.add_frame("/apu/crank", show_axes=False, wxyz=quat_about_z(p.b0))
+        sc.add_box(
+            "/apu/crank/arm",
+            dimensions=(p.l2, 0.008, 0.006),
+            color=(60, 120, 200),
+            position=(p.l2 / 2, 0.0, 0.0),
+        )
+        self.j_o = sc.add_icosphere("/apu/joint_O", radius=0.006, color=dark)
+        self.j_b = sc.add_icosphere("/apu/joint_B", radius=0.0055, color=(230, 230, 230))
+        self.j_c = sc.add_icosphere("/apu/joint_C", radius=0.0055, color=(230, 230, 230))
+        self.rod = sc.add_cylinder("/apu/rod_l1", radius=0.0035, height=p.l1, color=(60, 160, 90))
+        # actuator: tube, piston, piston rod, chamber (coloured by p2), spring
+        tube_len = g.end_x - g.head_x
+        ax = quat_z_to(np.array([1, 0, 0]))
+        self.tube = sc.add_cylinder(
+            "/apu/actuator/tube",
+            radius=g.bore_r + 0.003,
+            height=tube_len,
+            color=(200, 205, 215),
+            opacity=0.22,
+            side="double",
+            wxyz=ax,
+            position=(g.head_x + tube_len / 2, g.e, 0.0),
+            cast_shadow=False,
+        )
+        sc.add_cylinder(
+            "/apu/actuator/end_cap",
+            radius=g.bore_r + 0.003,
+            height=0.004,
+            color=dark,
+            wxyz=ax,
+            position=(g.end_x + 0.002, g.e, 0.0),
+        )
+        sc.add_cylinder(
+            "/apu/actuator/head",
+            radius=g.bore_r + 0.003,
+            height=0.004,
+            color=dark,
+            wxyz=ax,
+            position=(g.head_x - 0.002, g.e, 0.0),
+            opacity=0.6,
+        )
+        self.piston = sc.add_cylinder(
+            "/apu/actuator/piston", radius=g.bore_r * 0.98, height=g.piston_t, color=steel, wxyz=ax
+        )
+        self.prod = sc.add_cylinder(
+            "/apu/actuator/piston_rod", radius=0.005, height=g.rod_len, color=steel, wxyz=ax
+        )
+        self.chamber = sc.add_cylinder(
+            "/apu/actuator/chamber",
+            radius=g.bore_r * 0.96,
+            height=0.01,
+            color=pressure_colour(0.0, 1.0),
+            opacity=0.55,
+            wxyz=ax,
+            cast_shadow=False,
+        )
+        self.spring = sc.add_line_segments(
+            "/apu/actuator/spring",
+            points=self._spring_points(0.05),
+            colors=(90, 90, 90),
+            thickness=2.0,
+            thickness_units="screen",
+        )
+        # load arrow on the piston pin, along the stroke axis (F > 0 pushes towards closing)
+        self.arrow = sc.add_arrows(
+            "/apu/load",
+            points=np.zeros((1, 2, 3)) + 1e-6,
+            colors=(220, 30, 30),
+            shaft_radius=0.0025,
+            head_radius=0.006,
+            head_length=0.012,
+        )
+        # schematic beside the cylinder's closed end
+        self._build_schematic()
+        # labels
+        self.l_theta = sc.add_label(
+            "/apu/labels/theta", "theta", position=(0.0, -DUCT_R, g.duct_z + DUCT_R), anchor="bottom-right"
+        )
+        self.l_p2 = sc.add_label(
+            "/apu/labels/p2", "p2", position=(g.end_x, g.e, g.bore_r + 0.01), anchor="bottom-center"
+        )
+        self.l_y = sc.add_label(
+            "/apu/labels/y", "y", position=(g.head_x, g.e - g.bore_r, g.bore_r), anchor="bottom-center"
+        )
+        self.l_t = sc.add_label("/apu/labels/t", "t", position=(0.0, 0.0, 0.05), anchor="bottom-left")
+        sc.add_label(
+            "/apu/labels/scale",
+            "drawn to scale (duct bore 100 mm assumed);\norifice, nozzle and gap: schematic, magnified",
+            position=(g.head_x, g.e - g.bore_r - 0.02, g.duct_z - DUCT_R),
+            anchor="top-left",
+            font_screen_scale=0.7,
+        )
+        sc.add_grid(
+            "/apu/grid",
+            width=0.4,
+            height=0.26,
+            cell_size=0.02,
+            section_size=0.1,
+            position=(0.1, 0.0, g.duct_z - DUCT_R - 0.002),
+            plane="xy",
+        )
+
+    def _build_schematic(self) -> None:
+        sc = self.client.scene
+        g = self.geom
+        p = g.params
+        x0 = g.end_x + 0.004  # the chamber's port
+        ye = g.e
+        z = 0.0
+        mag = 10.0  # orifice and nozzle diameters drawn x10
+        pipe = (110, 110, 120)
+        # supply -> fixed orifice -> chamber port; chamber port -> nozzle -> baffle -> ambient
+        self.sch_nodes = []
+        xs = x0 + 0.04
+        segs = np.array(
+            [
+                [[x0, ye, z], [xs, ye, z]],  # port to the junction
+                [[xs, ye, z], [xs, ye + 0.06, z]],  # up to the fixed orifice
+                [[xs, ye + 0.075, z], [xs, ye + 0.11, z]],  # orifice to the supply
+                [[xs, ye, z], [xs + 0.05, ye, z]],  # junction to the nozzle
+            ]
+        )
+        self.sch_nodes.append(
+            sc.add_line_segments(
+                "/apu/schematic/pipes", points=segs, colors=pipe, thickness=3.0, thickness_units="screen"
+            )
+        )
+        d1v = max(p.d1 * mag, 0.002)
+        for side in (-1, 1):
+            self.sch_nodes.append(
+                sc.add_box(
+                    f"/apu/schematic/orifice{side}",
+                    dimensions=(0.008, 0.006, 0.006),
+                    color=(60, 60, 70),
+                    position=(xs + side * (d1v / 2 + 0.004), ye + 0.0675, z),
+                )
+            )
+        self.sch_nodes.append(
+            sc.add_label(
+                "/apu/schematic/l_orifice",
+                f"fixed orifice d1 = {p.d1 * 1e3:.2f} mm",
+                position=(xs + 0.012, ye + 0.0675, z),
+                anchor="center-left",
+                font_screen_scale=0.75,
+            )
+        )
+        self.sch_nodes.append(
+            sc.add_label(
+                "/apu/schematic/l_supply",
+                f"supply p1 = {p.p1 / 1e3:.1f} kPa abs",
+                position=(xs, ye + 0.112, z),
+                anchor="bottom-center",
+                font_screen_scale=0.75,
+            )
+        )
+        d2v = max(p.d2 * mag, 0.004)
+        nozzle_x = xs + 0.05
+        self.nozzle_tip = nozzle_x + 0.012
+        self.sch_nodes.append(
+            sc.add_cylinder(
+                "/apu/schematic/nozzle",
+                radius=d2v / 2 * 0.7 + 0.002,
+                height=0.012,
+                color=(60, 60, 70),
+                wxyz=quat_z_to(np.array([1, 0, 0])),
+                position=(nozzle_x + 0.006, ye, z),
+            )
+        )
+        self.baffle = sc.add_box(
+            "/apu/schematic/baffle",
+            dimensions=(0.004, d2v + 0.02, 0.012),
+            color=(200, 120, 40),
+            position=(self.nozzle_tip + 0.01, ye, z),
+        )
+        self.sch_nodes.append(self.baffle)
+        self.sch_nodes.append(
+            sc.add_label(
+                "/apu/schematic/l_nozzle",
+                f"nozzle d2 = {p.d2 * 1e3:.2f} mm, baffle (gap x100)",
+                position=(nozzle_x, ye - d2v / 2 - 0.012, z),
+                anchor="top-left",
+                font_screen_scale=0.75,
+            )
+        )
+        self.l_gap = sc.add_label(
+            "/apu/schematic/l_gap",
+            "gap",
+            position=(self.nozzle_tip + 0.02, ye + 0.02, z),
+            anchor="bottom-left",
+            font_screen_scale=0.75,
+        )
+        self.sch_nodes.append(self.l_gap)
+
+    def _spring_points(self, length: float) -> np.ndarray:
+        """Line segments of a helical spring from the rod-end head, ``length`` long, along +x."""
+        g = self.geom
+        coils, per = 9, 20
+        s = np.linspace(0.0, 1.0, coils * per + 1)
+        r = g.bore_r * 0.78
+        x = g.head_x + s * length
+        yy = g.e + r * np.cos(2 * np.pi * coils * s)
+        zz = r * np.sin(2 * np.pi * coils * s)
+        pts = np.stack([x, yy, zz], axis=-1)
+        return np.stack([pts[:-1], pts[1:]], axis=1)
+
+    # --- one frame -----------------------------------------------------------------------------
+    def draw(self, f: Frame, view: View) -> None:
+        g = self.geom
+        p = g.params
+        j = joints(f.theta, p)
+        o, b, c = _p3(j["shaft"]), _p3(j["crank_pin"]), _p3(j["piston_pin"])
+        xp = float(c[0]) + g.rod_len  # the piston's middle
+        gauge = f.p2 - p.p0
+        full = max(p.p1 - p.p0, 1.0)
+        with self.client.atomic():
+            if view.reset_camera:
+                self.set_camera()
+            self.plate.wxyz = quat_about_z(f.theta)
+            self.crank.wxyz = quat_about_z(f.theta + p.b0)
+            self.j_o.position = o
+            self.j_b.position = b
+            self.j_c.position = c
+            self.rod.position = 0.5 * (b + c)
+            self.rod.wxyz = quat_z_to(c - b)
+            self.piston.position = (xp, g.e, 0.0)
+            self.prod.position = (0.5 * (float(c[0]) + xp), g.e, 0.0)
+            face = xp + g.piston_t / 2
+            ch_len = max(g.end_x - face, 1e-4)
+            self.chamber.height = ch_len
+            self.chamber.position = (face + ch_len / 2, g.e, 0.0)
+            self.chamber.color = pressure_colour(gauge, full)
+            self.spring.points = self._spring_points(max(xp - g.piston_t / 2 - g.head_x, 0.004))
+            k = view.arrow_mm_per_n * 1e-3
+            tip = c + np.array([f.F * k, 0.0, 0.0])
+            self.arrow.points = np.array(
+                [[c + np.array([0.0, 0.0, 0.012]), tip + np.array([0.0, 0.0, 0.012])]]
+            )
+            self.arrow.visible = abs(f.F * k) > 2e-3
+            gap_drawn = min(max(f.gap, 0.0) * 100.0, 0.04)
+            self.baffle.position = (self.nozzle_tip + 0.002 + gap_drawn, g.e, 0.0)
+            for n in (self.duct, self.plate):
+                n.visible = view.duct
+            for n in self.sch_nodes:
+                n.visible = view.schematic
+            for lab in (self.l_theta, self.l_p2, self.l_y, self.l_t):
+                lab.visible = view.labels
+            self.l_theta.text = f"theta = {math.degrees(f.theta):.1f} deg"
+            self.l_p2.text = f"p2 = {gauge / 1e3:.1f} kPa gauge"
+            self.l_y.text = f"y = {f.y * 1e3:.1f} mm"
+            sp = "" if f.setpoint is None else f", setpoint {math.degrees(f.setpoint):.0f} deg"
+            self.l_t.text = f"t = {f.t:.2f} s, i = {f.current * 1e3:.1f} mA, F = {f.F:.1f} N{sp}"
+            self.l_gap.text = f"gap {f.gap * 1e3:.4f} mm"
+            self.gui_readout.content = (
+                f"**t** {f.t:.3f} s  \n**theta** {math.degrees(f.theta):.2f} deg  \n"
+                f"**p2** {gauge / 1e3:.2f} kPa gauge  \n**y** {f.y * 1e3:.2f} mm  \n"
+                f"**current** {f.current * 1e3:.2f} mA  \n**load F** {f.F:.1f} N"
+            )
+
+
+@dataclass
+class SceneSession:
+    """One browser page's scene: its inputs (set under ``lock``) and its viser clients."""
+
+    sid: str
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    params: ServoParams = field(default_factory=ServoParams)
+    geom_version: int = 0
+    run: dict[str, np.ndarray] | None = None
+    t: float = 0.0
+    live: Frame | None = None
+    view: View = field(default_factory=View)
+    version: int = 0
+    clients: dict[int, ClientScene] = field(default_factory=dict)
+    listeners: list[Callable[[dict[str, Any]], None]] = field(default_factory=list)
+    touched: float = field(default_factory=time.monotonic)
+
+    # --- inputs, from the page's channel ------------------------------------------------------
+    def handle(self, msg: dict[str, Any]) -> None:
+        """Apply one message of the page's channel (see :func:`server.dashboard._scene_channel`)."""
+        kind = msg.get("type")
+        if kind == "run":
+            series = msg["series"]
+            t = np.asarray(series["t"], dtype=float)
+            if t.ndim != 1 or t.size < 1:
+                raise ValueError("series.t must be a non-empty list")
+            run = {"t": t}
+            for k in SERIES_KEYS:
+                if k in series and series[k] is not None:
+                    a = np.asarray([np.nan if v is None else v for v in series[k]], dtype=float)
+                    if a.shape != t.shape:
+                        raise ValueError(f"series.{k} has {a.size} samples, t has {t.size}")
+                    run[k] = a
+            params = ServoParams(**msg["params"]) if msg.get("params") else None
+            with self.lock:
+                if params is not None and params != self.params:
+                    self.params = params
+                    self.geom_version += 1
+                self.run = run
+                self.live = None
+                self.t = float(msg.get("t", 0.0))
+                self.version += 1
+        elif kind == "time":
+            with self.lock:
+                self.t = float(msg["t"])
+                self.live = None
+                self.version += 1
+        elif kind == "state":
+            fr = Frame(
+                t=float(msg.get("t", 0.0)),
+                theta=float(msg["theta"]),
+                p2=float(msg["p2"]),
+                y=float(msg.get("y", 0.0)),
+                current=float(msg.get("current", 0.0)),
+            )
+            with self.lock:
+                p = self.params
+                fr.y = float(msg["y"]) if msg.get("y") is not None else float(y_of_theta(fr.theta, p))
+                fr.F = float(msg["F"]) if msg.get("F") is not None else float(load_force(fr.theta, p))
+                if msg.get("gap") is not None:
+                    fr.gap = float(msg["gap"])
+                if msg.get("setpoint") is not None:
+                    fr.setpoint = float(msg["setpoint"])
+                self.live = fr
+                self.version += 1
+        elif kind == "params":
+            params = ServoParams(**msg["params"])
+            with self.lock:
+                if params != self.params:
+                    self.params = params
+                    self.geom_version += 1
+                    self.version += 1
+        else:
+            raise ValueError(f"unknown message type {kind!r}")
+        self.touched = time.monotonic()
+
+    def command(self, action: str) -> None:
+        """A button of the scene's own GUI: tell the page (which owns the playback clock)."""
+        with self.lock:
+            listeners = list(self.listeners)
+        for cb in listeners:
+            cb({"type": "command", "action": action})
+
+    def frame(self) -> Frame:
+        """The picture the inputs ask for (call under ``lock``)."""
+        if self.live is not None:
+            return self.live
+        run = self.run
+        if run is None:
+            return Frame(p2=self.params.p0, gap=self.params.lc0)
+        t = run["t"]
+        tt = min(max(self.t, float(t[0])), float(t[-1]))
+
+        def at(k: str, default: float) -> float:
+            if k not in run:
+                return default
+            v = float(np.interp(tt, t, run[k]))
+            return v if math.isfinite(v) else default
+
+        theta = at("theta", 0.0)
+        fr = Frame(t=tt, theta=theta, p2=at("p2", self.params.p0), current=at("current", 0.0))
+        fr.y = at("y", float(y_of_theta(theta, self.params)))
+        fr.F = at("F", float(load_force(theta, self.params)))
+        fr.gap = at("gap", self.params.lc0)
+        if "setpoint" in run:
+            fr.setpoint = at("setpoint", 0.0)
+        return fr
+
+
+class SceneHub:
+    """Every session's scene on one viser server, and the thread that draws them."""
+
+    def __init__(self, server: Any) -> None:
+        self.server = server
+        self.lock = threading.Lock()
+        self.sessions: dict[str, SceneSession] = {}
+        self._pending: list[tuple[Any, str]] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._owner: dict[int, str] = {}
+        server.on_client_connect(self._on_connect)
+        server.on_client_disconnect(self._on_disconnect)
+        position, look_at = camera_for(Geometry.of(ServoParams()))
+        server.initial_camera.position = tuple(position)
+        server.initial_camera.look_at = tuple(look_at)
+        with contextlib.suppress(Exception):
+            server.gui.configure_theme(control_width="small", show_share_button=False, dark_mode=False)
+
+    # --- sessions --------------------------------------------------------------------------------
+    def session(self, sid: str) -> SceneSession:
+        with self.lock:
+            s = self.sessions.get(sid)
+            if s is None:
+                s = self.sessions[sid] = SceneSession(sid)
+            return s
+
+    def open(self, sid: str, notify: Callable[[dict[str, Any]], None]) -> SceneSession:
+        """The page's channel opened: listen for the scene's commands."""
+        s = self.session(sid)
+        with s.lock:
+            s.listeners.append(notify)
+            n = len(s.clients)
+        notify({"type": "hello", "session": sid, "clients": n})
+        return s
+
+    def close(self, sid: str, notify: Callable[[dict[str, Any]], None]) -> None:
+        with self.lock:
+            s = self.sessions.get(sid)
+        if s is None:
+            return
+        with s.lock:
+            with contextlib.suppress(ValueError):
+                s.listeners.remove(notify)
+            empty = not s.listeners and not s.clients
+        if empty:
+            with self.lock:
+                self.sessions.pop(sid, None)
+
+    def _client_sid(self, client: Any) -> str:
+        """The session the relay tagged this viser client's connection with (its upstream query)."""
+        sid = None
+        try:
+            conn = self.server._websock_server._live_connections[client.client_id]
+            q = parse_qs(urlsplit(conn.request.path).query)
+            sid = (q.get("session") or [None])[0]
+        except Exception:  # an untagged client (viser reached directly): a scene of its own
+            sid = None
+        return sid or f"client-{client.client_id}"
+
+    def _on_connect(self, client: Any) -> None:
+        sid = self._client_sid(client)
+        with self.lock:
+            self._pending.append((client, sid))
+
+    def _on_disconnect(self, client: Any) -> None:
+        with self.lock:
+            sid = self._owner.pop(client.client_id, None)
+            s = self.sessions.get(sid) if sid else None
+        if s is None:
+            return
+        with s.lock:
+            s.clients.pop(client.client_id, None)
+            n = len(s.clients)
+            listeners = list(s.listeners)
+            empty = not s.listeners and not s.clients
+        for cb in listeners:
+            cb({"type": "hello", "session": s.sid, "clients": n})
+        if empty:
+            with self.lock:
+                self.sessions.pop(s.sid, None)
+
+    # --- drawing ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="scene-render", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+
+    def _attach_pending(self) -> None:
+        with self.lock:
+            pending, self._pending = self._pending, []
+        for client, sid in pending:
+            s = self.session(sid)
+            with s.lock:
+                geom = Geometry.of(s.params)
+            try:
+                cs = ClientScene(client, geom, s)
+            except Exception:
+                log.exception("scene: building a client's scene failed")
+                continue
+            cs.geom_version = s.geom_version  # type: ignore[attr-defined]
+            with s.lock:
+                s.clients[client.client_id] = cs
+                listeners = list(s.listeners)
+                n = len(s.clients)
+            with self.lock:
+                self._owner[client.client_id] = sid
+            for cb in listeners:
+                cb({"type": "hello", "session": sid, "clients": n})
+
+    def _loop(self) -> None:
+        period = 1.0 / FPS
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            try:
+                self._attach_pending()
+                self._draw_all()
+            except Exception:
+                log.exception("scene: a frame failed")
+            self._stop.wait(max(period - (time.monotonic() - t0), 0.002))
+
+    def _draw_all(self) -> None:
+        with self.lock:
+            sessions = list(self.sessions.values())
+        for s in sessions:
+            with s.lock:
+                clients = list(s.clients.values())
+                if not clients:
+                    continue
+                version, gv = s.version, s.geom_version
+                frame = s.frame()
+                view = View(**vars(s.view))
+                s.view.reset_camera = False
+                params = s.params
+            for cs in clients:
+                if getattr(cs, "geom_version", -1) != gv:
+                    cs.geom = Geometry.of(params)
+                    cs._build_scene()
+                    cs.geom_version = gv  # type: ignore[attr-defined]
+                    cs.drawn_version = -1
+                if cs.drawn_version == version and not view.reset_camera:
+                    continue
+                try:
+                    cs.draw(frame, view)
+                    cs.drawn_version = version
+                except Exception:
+                    log.exception("scene: drawing a client failed")
