@@ -133,7 +133,7 @@ def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
         i = np.where(before, sc.initial_current, ctx.i_ff_target)
         return i, np.full_like(t, sc.target), np.zeros_like(t)
     if sc.kind == "current_step":
-        i = np.where(before, sc.initial_current, sc.current)
+        i = np.where(before, sc.initial_current, float(sc.current or 0.0))
         return i, np.full_like(t, np.nan), np.zeros_like(t)
     if not sc.closed_loop:
         assert sc.profile is not None
@@ -271,11 +271,14 @@ def integrate_iter(
     buf_t: list[float] = []
     buf_x: list[np.ndarray] = []
 
-    def emit(upto: float, interp: Callable[[float], np.ndarray], inclusive: bool = True) -> None:
+    def emit(upto: float, dense: Any, exact: tuple[float, np.ndarray] | None = None) -> None:
+        """Buffer the output samples up to ``upto`` from the dense output (or the exact state)."""
         nonlocal k
-        while k < len(t_eval) and (t_eval[k] <= upto if inclusive else t_eval[k] < upto):
-            buf_t.append(float(t_eval[k]))
-            buf_x.append(np.asarray(interp(float(t_eval[k])), dtype=float))
+        while k < len(t_eval) and t_eval[k] <= upto:
+            tk = float(t_eval[k])
+            xk = exact[1] if exact is not None and (dense is None or tk == exact[0]) else dense(tk)
+            buf_t.append(tk)
+            buf_x.append(np.asarray(xk, dtype=float))
             k += 1
 
     def flush(force: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
@@ -305,8 +308,7 @@ def integrate_iter(
             options["max_step"] = sv.max_step
         solver = _METHODS[sv.method](fun, t0, x, t_end, **options)
         evs = _events(ctx, mode)
-        x_start = x.copy()
-        emit(t0, lambda _t, _x=x_start: _x)
+        emit(t0, None, (t0, x.copy()))
         g = [e(t0, x) for e in evs]
         hit = None
         while solver.status == "running":
@@ -333,8 +335,7 @@ def integrate_iter(
                 hit = min(roots)
                 emit(hit[0], dense)
                 break
-            t_now, y_now = solver.t, solver.y.copy()
-            emit(t_now, lambda tt, _d=dense, _t=t_now, _y=y_now: _y if tt == _t else _d(tt))
+            emit(solver.t, dense, (solver.t, solver.y.copy()))
             chunk = flush()
             if chunk is not None:
                 yield chunk

@@ -3,6 +3,7 @@
 Whole transients: this is the slower tier (``-m validation``).
 """
 
+import itertools
 import math
 
 import numpy as np
@@ -87,7 +88,7 @@ def test_n_family_trends():
         col = fam.columns[f"p2_n{n:g}"]
         spans[n] = col[0] - col[-1]  # p2 at a closed gap minus p2 at lc0
     ordered = [spans[n] for n in (1.28, 0.94, 0.64, 0.48, 0.32)]
-    assert all(a < b for a, b in zip(ordered, ordered[1:]))
+    assert all(a < b for a, b in itertools.pairwise(ordered))
 
 
 def _settle(params):
@@ -99,12 +100,12 @@ def test_d1_sweep_larger_orifice_is_faster():
     for d1 in (0.5e-3, 0.75e-3, 1.0e-3, 1.25e-3):
         q = ServoParams.with_values(P, d1=d1, d2=d1**2 / (4 * P.n * P.lc0))
         times.append(_settle(q))
-    assert all(a > b for a, b in zip(times, times[1:])), times
+    assert all(a > b for a, b in itertools.pairwise(times)), times
 
 
 def test_v_sweep_smaller_volume_is_faster():
     times = [_settle(ServoParams(V=f"{v} mL")) for v in (25, 50, 100)]
-    assert all(a < b for a, b in zip(times, times[1:]))
+    assert all(a < b for a, b in itertools.pairwise(times))
     # isothermal fixed volume: the settling time scales with V
     assert times[2] / times[0] == pytest.approx(4.0, rel=0.1)
 
