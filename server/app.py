@@ -1,0 +1,153 @@
+"""The FastAPI application: one port for the dashboard, the API and the 3D scene.
+
+``create_app(settings)`` builds it (``apu-servo serve`` runs it under uvicorn as a factory). Its
+lifespan starts the job runner (which resumes unfinished jobs) and enters the dashboard's
+``running`` context (the viser scene); the dashboard's ``setup`` adds the page routes.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from . import dashboard
+from .deps import RunLimiter
+from .jobs import JobRunner
+from .routes import ROUTERS
+from .settings import Settings
+from .validation import install_handlers
+
+log = logging.getLogger("apu_servo")
+
+
+class BodyLimit:
+    """413 for a request body past ``max_body_bytes`` (declared or streamed), before any parsing."""
+
+    def __init__(self, app: Any, max_bytes: int) -> None:
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        for k, v in scope.get("headers", ()):
+            if k == b"content-length":
+                try:
+                    declared = int(v)
+                except ValueError:
+                    declared = 0
+                if declared > self.max_bytes:
+                    return await self._reject(send)
+        seen = 0
+        started = False
+
+        class TooLarge(Exception):
+            pass
+
+        async def limited_receive() -> Any:
+            nonlocal seen
+            msg = await receive()
+            if msg["type"] == "http.request":
+                seen += len(msg.get("body", b""))
+                if seen > self.max_bytes:
+                    raise TooLarge
+            return msg
+
+        async def tracking_send(msg: Any) -> None:
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, limited_receive, tracking_send)
+        except TooLarge:
+            if not started:
+                await self._reject(send)
+
+    async def _reject(self, send: Any) -> None:
+        import json
+
+        body = json.dumps(
+            {
+                "detail": [
+                    {
+                        "loc": ["body"],
+                        "msg": f"the request body is past the server's limit of {self.max_bytes} bytes",
+                        "type": "limit_exceeded",
+                        "input": None,
+                        "ctx": {"maximum": self.max_bytes},
+                    }
+                ]
+            }
+        ).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(body)).encode()),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The app for ``settings`` (from the environment, ``APU_SERVO_*``, when not given)."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        runner = JobRunner(settings)
+        app.state.jobs = runner
+        runner.start()
+        try:
+            with dashboard.running(app, settings):
+                yield
+        finally:
+            runner.stop()
+
+    app = FastAPI(
+        title="apu-servo",
+        summary="Simulator of an APU pneumatic servo valve",
+        description="REST, Server-Sent Events and WebSocket API of the apu-servo model. Units are "
+        "SI everywhere (Pa absolute, m, m^3, K, s, rad, A, N); where a person types a value a string "
+        'with a unit is accepted too (`"0.75 mm"`, `"62 kPa gauge"`, `"80 deg"`). Errors are '
+        '`{"detail": [{"loc", "msg", "type", "input", "ctx"}]}` with `msg` naming the field, the '
+        "value and the allowed range.",
+        version=_version(),
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.limiter = RunLimiter(settings)
+    app.state.live_sessions = 0
+    # the job store opens (and creates) the database now, so a bad path fails at start-up
+    app.state.jobs = None
+    install_handlers(app)
+    for r in ROUTERS:
+        app.include_router(r)
+    dashboard.setup(app, settings)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["content-type", "authorization"],
+        )
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    return app
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("apu-servo")
+    except PackageNotFoundError:
+        return "0"

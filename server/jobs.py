@@ -1,0 +1,392 @@
+"""Batch jobs: persisted in SQLite, run case by case on a local process pool or a Dask cluster.
+
+Durability
+----------
+A job row holds the request, its expanded list of cases (SI) and its state. Each finished case
+writes one row of ``results`` keyed by ``(job_id, idx)`` with ``INSERT OR IGNORE`` and bumps the
+job's counters in the same transaction, so a case's row is written exactly once even if a case
+runs again after a crash. The database runs in WAL mode (readers never wait for the writer).
+On start the runner picks up every job left ``queued`` or ``running`` and runs only the cases
+that have no row yet: a server stopped mid-job resumes it, loses no finished case and writes
+none twice.
+
+Execution
+---------
+One runner thread takes jobs in submission order and keeps a bounded number of cases in flight
+on the executor: a ``ProcessPoolExecutor`` (spawned processes: the server has threads, so no
+fork) by default, or a ``distributed.Client`` when ``APU_SERVO_DASK_SCHEDULER`` is set. Cases
+are the picklable tasks of :func:`model.sweeps.run_case`. A broken local pool (a worker killed)
+is rebuilt and the unfinished cases are submitted again; Dask retries a case whose worker died.
+The runner never touches the event loop: routes read the database.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from model.sweeps import run_case
+
+from .serialize import jsonable
+from .settings import Settings
+
+log = logging.getLogger("apu_servo.jobs")
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    request TEXT NOT NULL,
+    base TEXT NOT NULL,
+    scenario TEXT NOT NULL,
+    hold TEXT NOT NULL,
+    with_series INTEGER NOT NULL,
+    cases TEXT NOT NULL,
+    state TEXT NOT NULL,
+    total INTEGER NOT NULL,
+    done INTEGER NOT NULL DEFAULT 0,
+    failed INTEGER NOT NULL DEFAULT 0,
+    error TEXT,
+    created REAL NOT NULL,
+    started REAL,
+    finished REAL
+);
+CREATE TABLE IF NOT EXISTS results (
+    job_id TEXT NOT NULL REFERENCES jobs(id),
+    idx INTEGER NOT NULL,
+    ok INTEGER NOT NULL,
+    row TEXT NOT NULL,
+    PRIMARY KEY (job_id, idx)
+);
+CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, created);
+"""
+
+ACTIVE = ("queued", "running")
+
+
+class JobStore:
+    """The job database. Short-lived connections, one transaction per write."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with self._connect() as db:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.executescript(SCHEMA)
+
+    @contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            db.execute("PRAGMA busy_timeout=30000")
+            db.execute("PRAGMA synchronous=NORMAL")
+            db.row_factory = sqlite3.Row
+            yield db
+        finally:
+            db.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+            db.execute("COMMIT")
+
+    def create(
+        self,
+        kind: str,
+        request: dict[str, Any],
+        base: dict[str, Any],
+        scenario: dict[str, Any],
+        hold: list[str],
+        with_series: bool,
+        cases: list[dict[str, Any]],
+    ) -> str:
+        job_id = uuid.uuid4().hex[:16]
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO jobs (id, kind, request, base, scenario, hold, with_series, cases, state, "
+                "total, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?)",
+                (
+                    job_id,
+                    kind,
+                    json.dumps(jsonable(request)),
+                    json.dumps(jsonable(base)),
+                    json.dumps(jsonable(scenario)),
+                    json.dumps(hold),
+                    int(with_series),
+                    json.dumps(jsonable(cases)),
+                    len(cases),
+                    time.time(),
+                ),
+            )
+        return job_id
+
+    def get(self, job_id: str) -> dict[str, Any] | None:
+        with self._connect() as db:
+            row = db.execute(
+                "SELECT id, kind, state, total, done, failed, error, created, started, finished "
+                "FROM jobs WHERE id = ?",
+                (job_id,),
+            ).fetchone()
+        return dict(row) if row else None
+
+    def load(self, job_id: str) -> dict[str, Any] | None:
+        """Everything the runner needs, with the indices of the cases already done."""
+        with self._connect() as db:
+            row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None:
+                return None
+            done = {r[0] for r in db.execute("SELECT idx FROM results WHERE job_id = ?", (job_id,))}
+        job = dict(row)
+        for k in ("request", "base", "scenario", "hold", "cases"):
+            job[k] = json.loads(job[k])
+        job["done_idx"] = done
+        return job
+
+    def next_active(self) -> str | None:
+        with self._connect() as db:
+            row = db.execute(
+                "SELECT id FROM jobs WHERE state IN ('queued', 'running') ORDER BY created LIMIT 1"
+            ).fetchone()
+        return row[0] if row else None
+
+    def set_state(
+        self, job_id: str, state: str, *, error: str | None = None, only_if_active: bool = True
+    ) -> bool:
+        now = time.time()
+        with self.transaction() as db:
+            cond = " AND state IN ('queued', 'running')" if only_if_active else ""
+            cur = db.execute(
+                "UPDATE jobs SET state = ?, error = COALESCE(?, error), "
+                "started = CASE WHEN ? = 'running' THEN COALESCE(started, ?) ELSE started END, "
+                "finished = CASE WHEN ? IN ('done', 'failed', 'cancelled') THEN ? ELSE finished END "
+                "WHERE id = ?" + cond,
+                (state, error, state, now, state, now, job_id),
+            )
+            return cur.rowcount == 1
+
+    def record(self, job_id: str, idx: int, row: dict[str, Any]) -> bool:
+        """Write a case's row once; returns False if it was already there."""
+        ok = bool(row.get("ok"))
+        with self.transaction() as db:
+            cur = db.execute(
+                "INSERT OR IGNORE INTO results (job_id, idx, ok, row) VALUES (?, ?, ?, ?)",
+                (job_id, idx, int(ok), json.dumps(jsonable(row))),
+            )
+            if cur.rowcount != 1:
+                return False
+            db.execute(
+                "UPDATE jobs SET done = done + 1, failed = failed + ? WHERE id = ?",
+                (int(not ok), job_id),
+            )
+        return True
+
+    def rows(self, job_id: str, with_series: bool = False) -> list[dict[str, Any]]:
+        with self._connect() as db:
+            out = []
+            for (text,) in db.execute("SELECT row FROM results WHERE job_id = ? ORDER BY idx", (job_id,)):
+                r = json.loads(text)
+                if not with_series:
+                    r.pop("series", None)
+                out.append(r)
+        return out
+
+    def counts(self) -> dict[str, int]:
+        with self._connect() as db:
+            return {s: n for s, n in db.execute("SELECT state, COUNT(*) FROM jobs GROUP BY state")}
+
+
+class _LocalPool:
+    """A process pool that is rebuilt when a worker dies."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.pool: ProcessPoolExecutor | None = None
+
+    def get(self) -> ProcessPoolExecutor:
+        if self.pool is None:
+            self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        return self.pool
+
+    def submit(self, task: Any) -> Future[Any]:
+        return self.get().submit(run_case, task)
+
+    def broken(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+        self.pool = None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = None
+
+    @property
+    def slots(self) -> int:
+        return self.workers
+
+
+class _DaskPool:
+    """Cases as Dask tasks on the scheduler at ``address`` (retried if their worker dies)."""
+
+    def __init__(self, address: str) -> None:
+        from distributed import Client
+
+        self.client = Client(address, set_as_default=False, timeout=30)
+
+    def submit(self, task: Any) -> Any:
+        return self.client.submit(run_case, task, pure=False, retries=3)
+
+    def broken(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.client.close()
+
+    @property
+    def slots(self) -> int:
+        try:
+            return max(1, sum(self.client.nthreads().values()))
+        except Exception:
+            return 2
+
+
+def _wait_any(futs: set[Any], timeout: float) -> tuple[set[Any], set[Any]]:
+    if futs and all(isinstance(f, Future) for f in futs):
+        done, rest = wait(futs, timeout=timeout, return_when=FIRST_COMPLETED)
+        return set(done), set(rest)
+    from distributed import wait as dwait
+
+    try:
+        res = dwait(list(futs), timeout=timeout, return_when="FIRST_COMPLETED")
+        return set(res.done), set(res.not_done)
+    except TimeoutError:
+        return set(), futs
+
+
+class JobRunner:
+    """Runs the active jobs of a :class:`JobStore` one after the other, in a thread."""
+
+    def __init__(self, settings: Settings, store: JobStore | None = None) -> None:
+        self.settings = settings
+        self.store = store or JobStore(settings.job_db_path)
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._cancelled: set[str] = set()
+        self._thread: threading.Thread | None = None
+        self._pool: _LocalPool | _DaskPool | None = None
+        self._lock = threading.Lock()
+
+    # --- lifecycle ---
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="apu-servo-jobs", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        with self._lock:
+            if self._pool is not None:
+                self._pool.close()
+                self._pool = None
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    def cancel(self, job_id: str) -> bool:
+        changed = self.store.set_state(job_id, "cancelled")
+        if changed:
+            self._cancelled.add(job_id)
+            self._wake.set()
+        return changed
+
+    def counts(self) -> dict[str, int]:
+        return self.store.counts()
+
+    # --- the loop ---
+    def _executor(self) -> _LocalPool | _DaskPool:
+        with self._lock:
+            if self._pool is None:
+                if self.settings.dask_scheduler:
+                    self._pool = _DaskPool(self.settings.dask_scheduler)
+                else:
+                    self._pool = _LocalPool(self.settings.job_workers)
+            return self._pool
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            job_id = self.store.next_active()
+            if job_id is None:
+                self._wake.wait(1.0)
+                self._wake.clear()
+                continue
+            try:
+                self._run(job_id)
+            except Exception as exc:  # the executor itself failed: mark the job, keep serving
+                log.exception("job %s failed", job_id)
+                if not self._stop.is_set():
+                    self.store.set_state(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
+
+    def _run(self, job_id: str) -> None:
+        job = self.store.load(job_id)
+        if job is None:
+            return
+        self.store.set_state(job_id, "running")
+        pending = [i for i in range(job["total"]) if i not in job["done_idx"]]
+        base, scen, hold, ws = (
+            job["base"],
+            job["scenario"],
+            tuple(job["hold"]),
+            bool(job["with_series"]),
+        )
+        pool = self._executor()
+        window = max(2, 2 * pool.slots)
+        inflight: dict[Any, int] = {}
+        queue = list(reversed(pending))
+        while queue or inflight:
+            if self._stop.is_set():
+                for f in inflight:
+                    f.cancel()
+                return  # the job stays 'running' in the database and resumes on the next start
+            if job_id in self._cancelled or self.store.get(job_id)["state"] == "cancelled":  # type: ignore[index]
+                for f in inflight:
+                    f.cancel()
+                return
+            while queue and len(inflight) < window:
+                i = queue.pop()
+                inflight[pool.submit((base, job["cases"][i], scen, hold, ws))] = i
+            done, _ = _wait_any(set(inflight), timeout=0.5)
+            for f in done:
+                i = inflight.pop(f)
+                try:
+                    row = f.result()
+                except BrokenProcessPool:
+                    # a worker died: rebuild the pool and run every unfinished case again
+                    pool.broken()
+                    queue.extend(inflight.values())
+                    queue.append(i)
+                    inflight.clear()
+                    break
+                except Exception as exc:
+                    row = {**job["cases"][i], "ok": False, "error": f"{type(exc).__name__}: {exc}"}
+                row["case"] = i
+                self.store.record(job_id, i, row)
+        self.store.set_state(job_id, "done")

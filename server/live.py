@@ -1,0 +1,393 @@
+"""The live session behind ``WS /api/live``: the model advanced in real time (or scaled).
+
+The server owns the clock. At ``settings.live_rate_hz`` it applies the messages received since the
+last tick, integrates the model's own right-hand side (:func:`model.system.rhs` with a
+:class:`model.system.Context`) over the wall time that passed times the speed, with scipy's LSODA
+and the same end-stop events as :func:`model.simulate`, and sends the state. Each tick runs in a
+worker thread, never on the event loop; only the ticker touches the session, so messages are
+queued and need no lock. When the client goes away both tasks end and nothing keeps running.
+
+Client messages (JSON objects with a ``type``)::
+
+    {"type": "setpoint", "value": "70 deg"}     closed loop to this opening (rad or a unit string)
+    {"type": "current", "value": "18 mA"}       open loop at this current (A or a unit string)
+    {"type": "mode", "value": "closed_loop"}    or "open_loop" (holds the present current)
+    {"type": "params", "values": {"d1": "0.75 mm"}}   parameter overrides (keeps the state)
+    {"type": "speed", "value": 0.5}             real-time factor (0 < speed <= 100)
+    {"type": "pause"} / {"type": "resume"} / {"type": "reset"}
+
+Server messages: ``{"type": "state", "t", "p2", "y", "v", "theta", "current", "setpoint",
+"mode", "paused", "speed"}`` (SI) at the steady rate, ``{"type": "ack", "of": <type>}`` after a
+message took effect and ``{"type": "error", "detail": [{"loc", "msg", "type", "input", "ctx"}]}``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from collections import deque
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from fastapi import WebSocket, WebSocketDisconnect
+from pydantic import ValidationError
+from scipy.integrate import solve_ivp
+
+from model import ModelError, Scenario, ServoParams
+from model.system import (
+    FREE,
+    STATES,
+    Context,
+    _events,
+    _mode_at_rest,
+    command,
+    feedforward_current,
+    initial_state,
+    make_context,
+    rhs,
+)
+from model.units import UnitError, to_si
+
+from .settings import Settings
+from .validation import complete, error_item
+
+DEG = math.pi / 180.0
+
+
+class LiveError(Exception):
+    def __init__(self, items: list[dict[str, Any]]) -> None:
+        super().__init__(items[0]["msg"] if items else "error")
+        self.items = items
+
+
+def _err(loc: list[Any], msg: str, input: Any = None, type: str = "value_error") -> LiveError:
+    return LiveError([error_item(loc, msg, input, type)])
+
+
+class LiveSession:
+    """The model's state advanced by :meth:`advance`; inputs changed by :meth:`apply`."""
+
+    def __init__(self, preset: str = "paper", speed: float = 1.0, setpoint: float = 45 * DEG) -> None:
+        self.params = ServoParams.preset(preset)
+        self.mode = "closed_loop"
+        self.setpoint = setpoint
+        self.current = 0.0
+        self.speed = speed
+        self.paused = False
+        self.ctx = make_context(self.params, self._scenario())
+        self.atol = np.array([self.ctx.sc.solver.atol[s] for s in STATES])
+        self.reset()
+
+    # --- inputs ---
+    def _scenario(self) -> Scenario:
+        if self.mode == "closed_loop":
+            return Scenario(kind="angle_step", target=self.setpoint, t_end=3600.0)
+        return Scenario(kind="current_step", current=self.current, t_end=3600.0)
+
+    def _retarget(self) -> None:
+        """A new setpoint, current or mode: the context's tables stay, its scenario changes."""
+        self.ctx = replace(self.ctx, sc=self._scenario())
+
+    def reset(self) -> None:
+        self.t = 0.0
+        self.x = initial_state(self.ctx)
+        self.seg = _mode_at_rest(self.x, self.ctx)
+
+    def apply(self, msg: Any) -> dict[str, Any] | None:
+        """Apply one client message; raises :class:`LiveError` for a bad one."""
+        if not isinstance(msg, dict):
+            raise _err(["message"], "a message must be a JSON object with a 'type'", msg, "dict_type")
+        kind = msg.get("type")
+        p = self.params
+        if kind == "setpoint":
+            v = self._value(msg, "rad", "deg", 0.0, p.theta_max)
+            if math.isnan(float(feedforward_current(v, p))):
+                raise _err(
+                    ["message", "value"],
+                    f"setpoint = {v / DEG:g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA "
+                    "with these parameters",
+                    msg.get("value"),
+                )
+            self.setpoint, self.mode = v, "closed_loop"
+            self._retarget()
+        elif kind == "current":
+            self.current = self._value(msg, "A", "mA", 0.0, p.i_max)
+            self.mode = "open_loop"
+            self._retarget()
+        elif kind == "mode":
+            value = msg.get("value")
+            if value not in ("closed_loop", "open_loop"):
+                raise _err(
+                    ["message", "value"],
+                    f"mode = {value!r}; allowed: closed_loop, open_loop",
+                    value,
+                    "literal_error",
+                )
+            if value == "open_loop" and self.mode == "closed_loop":
+                self.current = float(np.clip(command(self.t, self.x, self.ctx)[0], 0.0, p.i_max))
+            self.mode = value
+            self._retarget()
+        elif kind == "params":
+            values = msg.get("values", msg.get("value"))
+            if not isinstance(values, dict):
+                raise _err(["message", "values"], "values must be an object of parameter overrides", values)
+            try:
+                new = ServoParams.with_values(self.params, **values)
+                ctx = make_context(new, self._scenario_for(new))
+            except ValidationError as exc:
+                items = []
+                for e in exc.errors(include_url=False):
+                    e = dict(e)
+                    e["loc"] = ["message", "values", *e.get("loc", ())]
+                    items.append(complete(e, ServoParams))
+                raise LiveError(items) from None
+            except (ModelError, ValueError) as exc:
+                raise _err(["message", "values"], str(exc), values, "model_error") from None
+            self.params, self.ctx = new, ctx
+            self.x[1] = min(max(self.x[1], 0.0), ctx.stroke)
+            if self.x[1] in (0.0, ctx.stroke):
+                self.x[2] = 0.0
+                self.seg = _mode_at_rest(self.x, ctx)
+        elif kind == "speed":
+            self.speed = self._number(msg, 1e-3, 100.0)
+        elif kind == "pause":
+            self.paused = True
+        elif kind == "resume":
+            self.paused = False
+        elif kind == "reset":
+            self.reset()
+        else:
+            raise _err(
+                ["message", "type"],
+                f"type = {kind!r}; allowed: setpoint, current, mode, params, speed, pause, resume, reset",
+                kind,
+                "literal_error",
+            )
+        return {"type": "ack", "of": kind}
+
+    def _scenario_for(self, p: ServoParams) -> Scenario:
+        if self.mode == "closed_loop":
+            self.setpoint = min(self.setpoint, p.theta_max)
+        else:
+            self.current = min(self.current, p.i_max)
+        return self._scenario()
+
+    @staticmethod
+    def _value(msg: dict[str, Any], unit: str, display: str, lo: float, hi: float) -> float:
+        raw = msg.get("value")
+        scale = DEG if display == "deg" else 1e-3
+        rng = f"allowed range {lo / scale:g} .. {hi / scale:g} {display}"
+        if raw is None or isinstance(raw, bool):
+            raise _err(["message", "value"], f"{msg.get('type')} needs a 'value'; {rng}", raw, "missing")
+        try:
+            v = to_si(raw, unit)
+        except (UnitError, TypeError, ValueError) as exc:
+            raise _err(["message", "value"], f"value = {raw!r}: {exc}; {rng}", raw) from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            shown = v / scale if math.isfinite(v) else v
+            raise _err(["message", "value"], f"value = {shown:g} {display} is outside the {rng}", raw)
+        return v
+
+    @staticmethod
+    def _number(msg: dict[str, Any], lo: float, hi: float) -> float:
+        raw = msg.get("value")
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not (lo <= raw <= hi):
+            raise _err(
+                ["message", "value"],
+                f"value = {raw!r} is outside the allowed range {lo:g} .. {hi:g}",
+                raw,
+            )
+        return float(raw)
+
+    # --- time ---
+    def advance(self, dt: float) -> None:
+        """Integrate over ``dt`` seconds of model time, through any end-stop events."""
+        if self.paused or dt <= 0:
+            return
+        ctx: Context = self.ctx
+        t_end = self.t + dt
+        for _ in range(50):
+            if self.t >= t_end:
+                break
+            seg = self.seg
+
+            def fun(t: float, x: np.ndarray, _m: int = seg) -> np.ndarray:
+                return rhs(t, x, ctx, _m)
+
+            sol = solve_ivp(
+                fun,
+                (self.t, t_end),
+                self.x,
+                method="LSODA",
+                events=_events(ctx, seg),
+                rtol=1e-6,
+                atol=self.atol,
+            )
+            if sol.status == -1:
+                raise ModelError(f"the integrator failed at t = {self.t:.4g} s: {sol.message}")
+            if sol.status != 1:
+                self.t, self.x = t_end, sol.y[:, -1].copy()
+                break
+            k = next(j for j, te in enumerate(sol.t_events) if te.size)
+            te, xe = float(sol.t_events[k][0]), sol.y_events[k][0].copy()
+            if seg == FREE:
+                xe[1] = 0.0 if k == 0 else ctx.stroke
+                xe[2] = 0.0
+                self.seg = _mode_at_rest(xe, ctx)
+            else:
+                self.seg = FREE
+            self.t, self.x = te, xe
+        self.x[1] = min(max(self.x[1], 0.0), ctx.stroke)
+        if not np.all(np.isfinite(self.x)):
+            raise ModelError("the live run produced non-finite values; reset or change the parameters")
+
+    def state(self) -> dict[str, Any]:
+        ctx, x = self.ctx, self.x
+        i_cmd, _sp, _ = command(self.t, x, ctx)
+        current = x[4] if ctx.p.tau_tm > 0 else float(i_cmd)
+        return {
+            "type": "state",
+            "t": self.t,
+            "p2": float(x[0]),
+            "y": float(x[1]),
+            "v": float(x[2]),
+            "theta": float(ctx.theta(x[1])),
+            "current": float(current),
+            "setpoint": self.setpoint if self.mode == "closed_loop" else None,
+            "mode": self.mode,
+            "paused": self.paused,
+            "speed": self.speed,
+        }
+
+    def tick(self, messages: list[Any], dt_wall: float) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+        """Apply queued messages, advance ``dt_wall * speed``; the replies and the new state."""
+        replies: list[dict[str, Any]] = []
+        for m in messages:
+            try:
+                ack = self.apply(m)
+                if ack:
+                    replies.append(ack)
+            except LiveError as exc:
+                replies.append({"type": "error", "detail": exc.items})
+        try:
+            self.advance(dt_wall * self.speed)
+        except ModelError as exc:
+            self.paused = True
+            replies.append(
+                {
+                    "type": "error",
+                    "detail": [error_item(["session"], str(exc), None, "model_error")],
+                }
+            )
+        return replies, self.state()
+
+
+def origin_allowed(ws: WebSocket, settings: Settings) -> bool:
+    """No Origin (not a browser), the server's own host, or one of the allowed origins."""
+    origin = ws.headers.get("origin")
+    if not origin:
+        return True
+    if origin in settings.allowed_origins or origin in settings.cors_origins:
+        return True
+    host = ws.headers.get("host", "")
+    return origin.split("://", 1)[-1].rstrip("/") == host
+
+
+async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: float) -> None:
+    """Serve one accepted websocket until the client goes away."""
+    try:
+        session = await asyncio.to_thread(LiveSession, preset, speed)
+    except (ValidationError, ValueError) as exc:
+        await ws.send_json({"type": "error", "detail": [error_item(["query", "preset"], str(exc), preset)]})
+        await ws.close(code=1008)
+        return
+    inbox: deque[Any] = deque()
+    send_lock = asyncio.Lock()
+    period = 1.0 / settings.live_rate_hz
+
+    async def send(msg: dict[str, Any]) -> None:
+        async with send_lock:
+            await ws.send_text(json.dumps(msg, allow_nan=False))
+
+    async def receive() -> None:
+        window_start, count = time.monotonic(), 0
+        while True:
+            text = await ws.receive_text()
+            now = time.monotonic()
+            if now - window_start >= 1.0:
+                window_start, count = now, 0
+            count += 1
+            if count > settings.max_ws_messages_per_s:
+                await send(
+                    {
+                        "type": "error",
+                        "detail": [
+                            error_item(
+                                ["message"],
+                                f"more than {settings.max_ws_messages_per_s:g} messages per second; "
+                                "this one was dropped",
+                                None,
+                                "rate_limited",
+                            )
+                        ],
+                    }
+                )
+                continue
+            if len(text) > settings.max_ws_message_bytes:
+                await send(
+                    {
+                        "type": "error",
+                        "detail": [
+                            error_item(
+                                ["message"],
+                                f"message of {len(text)} bytes is past the limit of "
+                                f"{settings.max_ws_message_bytes} bytes",
+                                None,
+                                "limit_exceeded",
+                            )
+                        ],
+                    }
+                )
+                continue
+            try:
+                inbox.append(json.loads(text))
+            except ValueError as exc:
+                await send(
+                    {
+                        "type": "error",
+                        "detail": [error_item(["message"], f"not JSON: {exc}", text[:200], "json_invalid")],
+                    }
+                )
+
+    async def ticker() -> None:
+        last = time.monotonic()
+        next_at = last
+        while True:
+            now = time.monotonic()
+            dt_wall, last = min(now - last, 0.25), now
+            msgs = [inbox.popleft() for _ in range(len(inbox))]
+            replies, state = await asyncio.to_thread(session.tick, msgs, dt_wall)
+            for r in replies:
+                await send(r)
+            await send(state)
+            next_at += period
+            delay = next_at - time.monotonic()
+            if delay < -period:  # fell behind (slow host): keep the rate, do not burst
+                next_at = time.monotonic()
+                delay = 0.0
+            await asyncio.sleep(max(delay, 0.0))
+
+    tasks = [asyncio.create_task(receive()), asyncio.create_task(ticker())]
+    try:
+        done, _pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+    for t in done:
+        exc = t.exception()
+        if exc is not None and not isinstance(exc, (WebSocketDisconnect, RuntimeError, ConnectionError)):
+            raise exc

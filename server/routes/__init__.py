@@ -1,0 +1,13 @@
+"""One router per resource."""
+
+from . import health, jobs, linearize, live, params, simulate, static
+
+ROUTERS = [
+    health.router,
+    params.router,
+    simulate.router,
+    static.router,
+    linearize.router,
+    jobs.router,
+    live.router,
+]

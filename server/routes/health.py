@@ -1,0 +1,39 @@
+"""GET /api/health: liveness and versions."""
+
+from __future__ import annotations
+
+import contextlib
+import platform
+from functools import lru_cache
+from importlib.metadata import PackageNotFoundError, version
+
+from fastapi import APIRouter, Request
+
+from ..schemas import Health
+
+router = APIRouter(tags=["health"])
+
+
+@lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in ("apu-servo", "numpy", "scipy", "pydantic", "fastapi", "uvicorn", "viser"):
+        with contextlib.suppress(PackageNotFoundError):
+            out[pkg] = version(pkg)
+    return out
+
+
+@router.get("/api/health", response_model=Health, summary="Liveness and versions")
+async def health(request: Request) -> Health:
+    """Answers at once (it runs on the event loop and does no work), so it also shows that the
+    loop is not blocked by simulations or jobs."""
+    runner = getattr(request.app.state, "jobs", None)
+    counts = runner.counts() if runner is not None else {}
+    v = _versions()
+    return Health(
+        status="ok",
+        version=v.get("apu-servo", "0"),
+        versions=v,
+        jobs=counts,
+        dask=bool(request.app.state.settings.dask_scheduler),
+    )

@@ -1,0 +1,250 @@
+"""POST /api/simulate, and the same run streamed as Server-Sent Events (GET and POST).
+
+The stream iterates :func:`model.system.iter_simulation`, the generator that :func:`model.simulate`
+itself consumes, so its samples equal those of ``POST /api/simulate`` for the same inputs. Each
+chunk is integrated in a worker thread (never on the event loop); a client that goes away cancels
+the stream between chunks, and the run's slot is freed.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import AsyncIterator, Iterator
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
+
+import anyio
+import numpy as np
+from fastapi import APIRouter, Depends, Query, Request
+from fastapi.responses import JSONResponse, Response
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+from pydantic import ValidationError
+
+from model import ModelError, Scenario, ServoParams
+from model.system import Simulation, iter_simulation
+
+from ..deps import LimiterDep, SettingsDep, get_limiter
+from ..schemas import ErrorOut, SimulateOut, SimulateRequest, StreamRequest
+from ..serialize import jsonable, mat_bytes, result_payload, series_csv
+from ..settings import Settings
+from ..validation import build_params, build_scenario, check_output, error_item, fail, raise_from
+
+router = APIRouter(tags=["simulate"])
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    422: {
+        "model": ErrorOut,
+        "description": "Invalid input: the field, the value and the allowed range.",
+    },
+    503: {"model": ErrorOut, "description": "Too many simulations at once; retry later."},
+}
+
+
+@dataclass
+class Prepared:
+    params: ServoParams
+    scenario: Scenario
+    grid: dict[str, Any]
+    series: list[str] | None
+
+
+def prepare(req: SimulateRequest, settings: Settings, loc: tuple[str, ...] = ("body",)) -> Prepared:
+    """Validate a request into model objects within the server's limits (raises 422 errors)."""
+    p = build_params(req.preset, req.params, loc)
+    sc = build_scenario(req.scenario, settings, loc)
+    out = check_output(req.output, sc, settings, loc)
+    series = out.pop("series")
+    return Prepared(p, sc, out, series)
+
+
+def _columns(chunk: dict[str, Any], names: list[str] | None) -> dict[str, Any]:
+    keep = ["t", *(k for k in chunk if k != "t")] if names is None else ["t", *(k for k in names if k != "t")]
+    return {k: np.asarray(chunk[k]).tolist() for k in keep}
+
+
+@router.post(
+    "/api/simulate",
+    response_model=SimulateOut,
+    responses={
+        **ERRORS,
+        200: {
+            "content": {"text/csv": {}, "application/x-matlab-data": {}},
+            "description": "The series, units and metrics (JSON), or a CSV / .mat download.",
+        },
+    },
+    summary="Run one simulation",
+)
+def simulate_route(
+    req: SimulateRequest,
+    settings: SettingsDep,
+    limiter: LimiterDep,
+    format: Annotated[Literal["json", "csv", "mat"], Query(description="json, csv or mat")] = "json",
+) -> Response:
+    """Simulate and return the series (SI), their units and display units, and the step metrics
+    of p2, y and theta. ``?format=csv`` gives one column per series with units in the header;
+    ``?format=mat`` a MATLAB file with one variable per series and a ``metrics`` struct."""
+    prep = prepare(req, settings)
+    with limiter.run():
+        r = Simulation(prep.params, prep.scenario, **prep.grid).result()
+    if format == "json":
+        body = result_payload(r, prep.series)
+        body["stats"] = jsonable(r.stats)
+        return JSONResponse(body)
+    names = list(r.series) if prep.series is None else [s for s in prep.series if s != "t"]
+    cols = {"t": r.t, **{k: r.series[k] for k in names}}
+    if format == "csv":
+        return Response(
+            series_csv(cols, r.units),
+            media_type="text/csv",
+            headers={"Content-Disposition": 'attachment; filename="simulation.csv"'},
+        )
+    metrics = {k: m.to_dict() for k, m in r.metrics.items()}
+    return Response(
+        mat_bytes(cols, metrics),
+        media_type="application/x-matlab-data",
+        headers={"Content-Disposition": 'attachment; filename="simulation.mat"'},
+    )
+
+
+# --- streaming ----------------------------------------------------------------------------------
+
+
+@dataclass
+class StreamJob:
+    prep: Prepared
+    sim: Simulation
+    pace: float | None  # None: as fast as possible
+    chunk: int
+
+
+def _stream_job(req: StreamRequest, settings: Settings, loc: tuple[str, ...]) -> StreamJob:
+    prep = prepare(req, settings, loc)
+    try:
+        sim = iter_simulation(prep.params, prep.scenario, **prep.grid)
+    except ModelError as exc:
+        fail([*loc], str(exc), None, "model_error")
+    pace = None if req.pace == "max" else float(req.pace)
+    return StreamJob(prep, sim, pace, req.chunk)
+
+
+def _query_request(
+    settings: SettingsDep,
+    request: Annotated[
+        str,
+        Query(
+            description="The JSON body of POST /api/simulate (plus optional 'pace' and 'chunk'), "
+            "URL-encoded.",
+            max_length=100_000,
+        ),
+    ] = "{}",
+    pace: Annotated[
+        str | None, Query(description="Overrides the request's pace: 'max' or a real-time factor.")
+    ] = None,
+) -> StreamJob:
+    loc = ("query", "request")
+    try:
+        data = json.loads(request)
+    except ValueError as exc:
+        fail(list(loc), f"request is not valid JSON: {exc}", request[:200], "json_invalid")
+    if not isinstance(data, dict):
+        fail(list(loc), "request must be a JSON object", data, "dict_type")
+    if pace is not None:
+        data["pace"] = pace
+    try:
+        req = StreamRequest.model_validate(data)
+    except ValidationError as exc:
+        raise_from(exc, loc)
+    return _stream_job(req, settings, loc)
+
+
+def _body_request(req: StreamRequest, settings: SettingsDep) -> StreamJob:
+    return _stream_job(req, settings, ("body",))
+
+
+def _slots(request: Request) -> Iterator[None]:
+    """A run slot and a per-client stream slot, held until the response is over."""
+    limiter = get_limiter(request)
+    client = request.client.host if request.client else "?"
+    with limiter.stream(client), limiter.run():
+        yield
+
+
+def _next(it: Iterator[dict[str, Any]]) -> dict[str, Any] | None:
+    return next(it, None)
+
+
+async def _events(job: StreamJob) -> AsyncIterator[ServerSentEvent]:
+    it = iter(job.sim)
+    sent = 0
+    start = time.monotonic()
+    while True:
+        try:
+            chunk = await anyio.to_thread.run_sync(_next, it)
+        except ModelError as exc:
+            detail = [error_item(["body"], str(exc), None, "model_error")]
+            yield ServerSentEvent(event="error", raw_data=json.dumps({"detail": detail}))
+            return
+        if chunk is None:
+            break
+        cols = _columns(chunk, job.prep.series)
+        n = len(cols["t"])
+        for a in range(0, n, job.chunk):
+            piece = {k: v[a : a + job.chunk] for k, v in cols.items()}
+            if job.pace is not None:
+                wait = start + piece["t"][-1] / job.pace - time.monotonic()
+                if wait > 0:
+                    await anyio.sleep(wait)
+            yield ServerSentEvent(event="sample", id=str(sent), raw_data=json.dumps(jsonable(piece)))
+            sent += len(piece["t"])
+    r = await anyio.to_thread.run_sync(job.sim.result)
+    tail = {
+        "metrics": {k: m.to_dict() for k, m in r.metrics.items()},
+        "events": r.events,
+        "stats": r.stats,
+    }
+    yield ServerSentEvent(event="metrics", raw_data=json.dumps(jsonable(tail)))
+    yield ServerSentEvent(event="end", raw_data=json.dumps({"samples": sent}))
+
+
+_STREAM_DOC = """Server-Sent Events: ``sample`` events with columnar chunks ``{"t": [...], "p2": [...],
+...}`` (SI) as the integrator advances, then one ``metrics`` event (metrics, events, solver
+stats) and an ``end`` event ``{"samples": n}``; a run that fails mid-way sends ``error`` with
+the usual ``detail`` list instead. Close the EventSource on ``end`` or ``error`` (it would
+otherwise reconnect and run again). ``pace`` is ``max`` or a real-time factor."""
+
+
+@router.get(
+    "/api/simulate/stream",
+    response_class=EventSourceResponse,
+    responses={
+        **ERRORS,
+        429: {"model": ErrorOut, "description": "Too many streams from this client."},
+    },
+    summary="Stream a simulation (SSE), inputs in the query",
+    description=_STREAM_DOC,
+    dependencies=[Depends(_slots, scope="request")],
+)
+async def stream_get(
+    job: Annotated[StreamJob, Depends(_query_request)],
+) -> AsyncIterator[ServerSentEvent]:
+    async for ev in _events(job):
+        yield ev
+
+
+@router.post(
+    "/api/simulate/stream",
+    response_class=EventSourceResponse,
+    responses={
+        **ERRORS,
+        429: {"model": ErrorOut, "description": "Too many streams from this client."},
+    },
+    summary="Stream a simulation (SSE), inputs in the body",
+    description=_STREAM_DOC,
+    dependencies=[Depends(_slots, scope="request")],
+)
+async def stream_post(
+    job: Annotated[StreamJob, Depends(_body_request)],
+) -> AsyncIterator[ServerSentEvent]:
+    async for ev in _events(job):
+        yield ev

@@ -1,0 +1,295 @@
+"""Request and response schemas of the API (pydantic).
+
+The request models for parameters and scenarios are generated from the model's own classes
+(:class:`model.ServoParams`, :class:`model.Scenario` and its parts), so that a field added to the
+model appears in the API and its OpenAPI schema without a second list to keep in step. Every
+physical field accepts an SI number or a string with a unit (``"0.75 mm"``); the schema says so
+(``anyOf: number | string``) and carries ``unit``, ``display_unit`` and the allowed range. The
+requests are checked again by the model classes themselves, which are the one place a range is
+enforced (see :mod:`server.validation`).
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from model import Scenario, ServoParams
+from model.params import PRESETS, field_meta
+
+_CACHE: dict[type[BaseModel], type[BaseModel]] = {}
+Number = float | str
+
+
+def _input_type(ann: Any) -> Any:
+    """The request-side type of a model field: floats also take unit strings, models recurse."""
+    origin = typing.get_origin(ann)
+    if ann is float:
+        return Number
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return input_model(ann)
+    if origin in (Union, types.UnionType):
+        return Union[tuple(_input_type(a) for a in typing.get_args(ann))]  # noqa: UP007
+    if origin is list:
+        (arg,) = typing.get_args(ann)
+        return list[_input_type(arg)]  # type: ignore[misc]
+    if origin is dict:
+        k, v = typing.get_args(ann)
+        return dict[k, _input_type(v)]  # type: ignore[valid-type]
+    return ann
+
+
+def input_model(model: type[BaseModel], name: str | None = None) -> type[BaseModel]:
+    """A request model with the fields of ``model``, all optional (unset = the model's default)."""
+    if model in _CACHE:
+        return _CACHE[model]
+    fields: dict[str, Any] = {}
+    for fname, f in model.model_fields.items():
+        meta = field_meta(model, fname)
+        fields[fname] = (
+            _input_type(f.annotation) | None,
+            Field(None, description=f.description, json_schema_extra=meta or None),
+        )
+    out = create_model(  # type: ignore[call-overload]
+        name or f"{model.__name__}In",
+        __config__=ConfigDict(extra="forbid"),
+        __doc__=(model.__doc__ or "").strip().splitlines()[0] + " Unset fields take the model's default.",
+        **fields,
+    )
+    _CACHE[model] = out
+    return out
+
+
+ParamsIn = input_model(ServoParams, "ParamsIn")
+ScenarioIn = input_model(Scenario, "ScenarioIn")
+PresetName = Literal[tuple(PRESETS)]  # type: ignore[valid-type]
+
+
+class Output(BaseModel):
+    """The output grid and the series to return."""
+
+    model_config = ConfigDict(extra="forbid")
+    n_points: int | None = Field(
+        None,
+        ge=2,
+        description="Number of samples over 0..t_end (default 601); limited by the server.",
+    )
+    dt: float | None = Field(None, gt=0, description="Output step (s), instead of n_points.")
+    series: list[str] | None = Field(
+        None, description="Series to return (default: all); see GET /api/params for the names."
+    )
+
+
+class SimulateRequest(BaseModel):
+    """One simulation: a preset, parameter overrides, a scenario and the output grid."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "params": {"d1": "0.75 mm"},
+                    "scenario": {"kind": "feedforward_step", "target": "80 deg", "t_end": 3},
+                }
+            ]
+        },
+    )
+    preset: PresetName = Field("paper", description="Base parameter set: " + ", ".join(PRESETS))
+    params: ParamsIn = Field(default_factory=ParamsIn, description="Overrides of the preset.")  # type: ignore[valid-type]
+    scenario: ScenarioIn = Field(default_factory=ScenarioIn, description="What the run does.")  # type: ignore[valid-type]
+    output: Output = Field(default_factory=Output)
+
+
+Pace = Annotated[
+    Literal["max"] | Annotated[float, Field(gt=0, le=1000)],
+    Field(description="'max' (as fast as the integrator goes) or a real-time factor (1 = real time)."),
+]
+
+
+class StreamRequest(SimulateRequest):
+    """A simulation streamed as Server-Sent Events."""
+
+    pace: Pace = "max"
+    chunk: int = Field(50, ge=1, le=10_000, description="Largest number of samples per `sample` event.")
+
+
+class StaticRequest(BaseModel):
+    """A static curve of the given parameters."""
+
+    model_config = ConfigDict(extra="forbid")
+    preset: PresetName = "paper"
+    params: ParamsIn = Field(default_factory=ParamsIn)  # type: ignore[valid-type]
+    n_points: int | None = Field(None, ge=2, le=10_001, description="Points of the curve.")
+
+
+class LinearizeRequest(BaseModel):
+    """An operating point (plate opening) to linearise about, and the Bode frequencies."""
+
+    model_config = ConfigDict(extra="forbid")
+    preset: PresetName = "paper"
+    params: ParamsIn = Field(default_factory=ParamsIn)  # type: ignore[valid-type]
+    theta: Number = Field("45 deg", description="Operating point: plate opening (rad or '45 deg').")
+    controller: input_model(Scenario.model_fields["controller"].annotation) | None = Field(  # type: ignore[misc]
+        None, description="Gains for the loop margins (default: the model's controller)."
+    )
+    w_min: float = Field(0.1, gt=0, le=1e6, description="Lowest Bode angular frequency (rad/s).")
+    w_max: float = Field(1e4, gt=0, le=1e7, description="Highest Bode angular frequency (rad/s).")
+    n_w: int = Field(200, ge=2, le=5000, description="Number of Bode frequencies (log-spaced).")
+
+
+# --- jobs --------------------------------------------------------------------------------------
+
+
+class _JobBase(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    preset: PresetName = "paper"
+    params: ParamsIn = Field(default_factory=ParamsIn, description="The base of every case.")  # type: ignore[valid-type]
+    scenario: ScenarioIn = Field(default_factory=ScenarioIn)  # type: ignore[valid-type]
+    hold: list[Literal["n"]] = Field(
+        default_factory=list, description="['n'] keeps the throttling ratio n by scaling d2."
+    )
+    with_series: bool = Field(False, description="Keep each case's time series (601 samples) too.")
+
+
+class SweepJob(_JobBase):
+    """A sweep of one parameter, or a grid of several."""
+
+    kind: Literal["sweep"]
+    vary: dict[str, list[Number]] = Field(
+        ...,
+        description="Values per parameter, e.g. {'d1': ['0.5 mm', '0.75 mm']}; several make a grid.",
+    )
+
+
+class Tolerance(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    dist: Literal["uniform", "normal"] = "uniform"
+    half_width: Number | None = Field(None, description="Half width of a uniform draw (a difference).")
+    sigma: Number | None = Field(None, description="Standard deviation of a normal draw (a difference).")
+
+
+class MonteCarloJob(_JobBase):
+    """Random draws of parameters about the base."""
+
+    kind: Literal["monte_carlo"]
+    samples: int = Field(..., ge=1, description="Number of draws; limited by the server.")
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    tolerances: dict[str, Tolerance]
+
+
+class CasesJob(_JobBase):
+    """An explicit list of cases (parameter overrides on the base)."""
+
+    kind: Literal["cases"]
+    cases: list[dict[str, Number]] = Field(..., min_length=1)
+
+
+JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob, Field(discriminator="kind")]
+
+JobState = Literal["queued", "running", "done", "failed", "cancelled"]
+
+
+class Progress(BaseModel):
+    done: int
+    total: int
+    failed: int = Field(0, description="Cases that finished with ok = false (their row says why).")
+
+
+class JobOut(BaseModel):
+    id: str
+    kind: str
+    state: JobState
+    progress: Progress
+    created: float | None = None
+    started: float | None = None
+    finished: float | None = None
+    error: str | None = None
+    links: dict[str, str] = Field(default_factory=dict)
+
+
+class JobAccepted(BaseModel):
+    id: str
+    state: JobState
+    links: dict[str, str] = Field(default_factory=dict)
+
+
+class JobResults(BaseModel):
+    id: str
+    state: JobState
+    progress: Progress
+    rows: list[dict[str, Any]] = Field(
+        description="One row per finished case, in case order: the case's values, ok, error and "
+        "the metrics flattened as 'p2.settling_time_2pct'."
+    )
+
+
+# --- responses ---------------------------------------------------------------------------------
+
+
+class ErrorItem(BaseModel):
+    loc: list[str | int]
+    msg: str
+    type: str
+    input: Any = None
+    ctx: dict[str, Any] = Field(default_factory=dict)
+
+
+class ErrorOut(BaseModel):
+    """FastAPI's error shape; ``msg`` names the field, the value and the allowed range."""
+
+    detail: list[ErrorItem]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    versions: dict[str, str]
+    jobs: dict[str, int]
+    dask: bool
+
+
+class ParamsOut(BaseModel):
+    parameters: list[dict[str, Any]]
+    presets: dict[str, dict[str, Any]]
+    series: dict[str, dict[str, str]]
+    scenario_schema: dict[str, Any]
+
+
+class SimulateOut(BaseModel):
+    params: dict[str, Any]
+    scenario: dict[str, Any]
+    units: dict[str, str]
+    display_units: dict[str, str]
+    series: dict[str, list[float | None]]
+    metrics: dict[str, dict[str, float | None]]
+    events: list[dict[str, Any]]
+    stats: dict[str, Any] = Field(default_factory=dict)
+
+
+class StaticOut(BaseModel):
+    name: str
+    units: dict[str, str]
+    columns: dict[str, list[float | None]]
+    notes: dict[str, Any]
+
+
+class LinearizeOut(BaseModel):
+    theta: float
+    current: float
+    p2: float
+    states: list[str]
+    outputs: list[str]
+    A: list[list[float]]
+    B: list[list[float]]
+    C: list[list[float]]
+    D: list[list[float]]
+    poles: dict[str, list[float]]
+    transfer_function_theta: dict[str, list[float]]
+    eq8: dict[str, Any]
+    time_constant: float | None = Field(None, description="-1 / the slowest real pole (s).")
+    dc_gain_theta: float | None = Field(None, description="d theta / d current at the point (rad/A).")
+    bode: dict[str, dict[str, list[float | None]]]
+    margins: dict[str, float | None]
