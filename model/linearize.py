@@ -82,7 +82,9 @@ class Linearisation:
         if up.size:
             j = up[0]
             out["gain_crossover_w"] = float(w[j])
-            out["phase_margin_deg"] = float(180 + ph[j] * 180 / np.pi)
+            # 180 deg plus the loop phase, taken modulo 360 into [-180, 180): the unwrapped phase
+            # may start a turn away (an unstable plant), which gave margins above 360 deg
+            out["phase_margin_deg"] = float((ph[j] * 180 / np.pi) % 360.0 - 180.0)
         k = np.nonzero(np.diff(np.sign(ph + np.pi)) != 0)[0]
         if k.size:
             j = k[0]
