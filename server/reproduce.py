@@ -804,6 +804,7 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
     cl_rows = []
     cl_state: dict[str, tuple[bool, float, float, float, float]] = {}
     for lab, r in cl_runs:
+        pm = linearize(r.params, 80 * DEG).margins(r.scenario.controller)["phase_margin_deg"]
         k = r.t >= r.t[-1] - 1.0
         th = r["theta"][k] / DEG
         mt = r.metrics["theta"]
@@ -814,6 +815,7 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
                 fmt(mt.settling_time_2pct, 3, "s") if holds else "none (limit cycle)",
                 fmt(mt.overshoot_pct, 1, "%") if holds else "-",
                 f"{th.min():.1f} .. {th.max():.1f} deg",
+                fmt(pm, 1, "deg"),
                 "holds 80 deg" if holds else "**limit cycle**",
             ]
         )
@@ -839,7 +841,7 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
     veff = grow.V + grow.A1 * float(y_of_theta(th_e, grow)) + grow.n_poly * p2_e * grow.A1 * dy_dth / dp_dth
     ok_cl = [lab for lab, st in cl_state.items() if st[0]]
     bad_cl = [lab for lab, st in cl_state.items() if not st[0]]
-    cl_text = f"The default gains hold 80 deg for {' and '.join(ok_cl)}" + (
+    cl_text = f"The default gains hold 80 deg in these cases: {' and '.join(ok_cl)}" + (
         "; "
         + "; ".join(
             f"{lab} swings between {cl_state[lab][1]:.1f} and {cl_state[lab][2]:.1f} deg, the current "
@@ -908,6 +910,17 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
                 f"{fx['ph_peak']:.2f} at {fx['ph_peak_deg']:.1f} deg",
             ]
         )
+    cl_table = _md_table(
+        [
+            "case",
+            "theta 2 % settling",
+            "overshoot",
+            "theta over the last 1 s",
+            "phase margin at 80 deg",
+            "verdict",
+        ],
+        cl_rows,
+    )
     link_table = _md_table(
         [
             "linkage",
@@ -1092,7 +1105,7 @@ limited to 0..{base.i_max * 1e3:g} mA) to the same feed-forward. The paper gives
 
 ![closed loop](validation/{figs["closed_loop"]})
 
-{_md_table(["case", "theta 2 % settling", "overshoot", "theta over the last 1 s", "verdict"], cl_rows)}
+{cl_table}
 
 {cl_text}
 
@@ -1100,11 +1113,11 @@ At 80 deg the open-loop poles of the whole-system linearisation are
 {", ".join(f"{z.real:.3g}" + (f"{z.imag:+.3g}j" if abs(z.imag) > 1e-9 else "") for z in poles)} 1/s:
 one is unstable (80 deg lies on the falling branch of the holding pressure), the fast one is the
 smoothed friction (Fc / v_smooth acts as a {base.Fc / base.v_smooth:.0f} N s/m damper at rest).
-The Bode phase margin of the loop with the default gains is
-{fmt(margins["phase_margin_deg"], 1, "deg")} at {fmt(margins["gain_crossover_w"], 2, "rad/s")};
-with an unstable open loop a Bode margin is not a stability certificate on its own (Nyquist must
-encircle the unstable pole), and the limit cycles above are large-signal ones: the current
-saturates.
+The Bode phase margin of the loop with the default gains (table) is
+{fmt(margins["phase_margin_deg"], 1, "deg")} at {fmt(margins["gain_crossover_w"], 2, "rad/s")} for
+the paper preset and shrinks with the slower pneumatics; with an unstable open loop a Bode margin
+is not a stability certificate on its own (Nyquist must encircle the unstable pole), and the limit
+cycles above are large-signal ones: the current saturates.
 
 ### The `physical` preset against `paper`
 
