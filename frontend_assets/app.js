@@ -1,0 +1,704 @@
+/* apu-servo dashboard: parameters, runs, plots, playback, compare, studies, live mode, demo.
+ *
+ * One source of truth: every curve and every scene frame comes from the server's answer. The page
+ * owns the playback clock; it sends the run it shows and the time it is at to its own 3D scene over
+ * WS /dashboard/scene (the scene is the iframe of /viser/, linked to this page by a session id).
+ */
+"use strict";
+
+const $ = (sel) => document.querySelector(sel);
+const $$ = (sel) => Array.from(document.querySelectorAll(sel));
+const DEG = Math.PI / 180;
+const COLORS = ["#1f6feb", "#d9822b", "#2e7d32", "#8e24aa", "#c62828", "#00838f", "#6d4c41", "#5d6d7e"];
+const PLOTS = [
+  { key: "p2", title: "p2, control-chamber pressure", unit: "kPa gauge" },
+  { key: "y", title: "y, piston stroke", unit: "mm" },
+  { key: "v", title: "v, piston speed", unit: "mm/s" },
+  { key: "theta", title: "theta, plate opening", unit: "deg" },
+  { key: "current", title: "current, torque motor", unit: "mA" },
+];
+const SERIES_WANTED = ["p2", "y", "v", "theta", "current", "setpoint", "F", "gap"];
+const GROUPS = [
+  ["Supply and gas", ["p1", "p0", "T2", "T0", "C1", "k", "R"]],
+  ["Restrictions", ["d1", "d2", "lc0"]],
+  ["Chamber", ["V", "chamber", "n_poly"]],
+  ["Piston and spring", ["A1", "A01", "my", "ky", "preload", "By", "friction", "Fc", "Fs", "v_stribeck", "v_smooth"]],
+  ["Linkage", ["l1", "l2", "b0", "g0", "stroke"]],
+  ["Torque motor", ["tm_a0", "tm_b0", "tm_c0", "tau_tm", "i_max"]],
+  ["Aerodynamic load", ["load_scale", "a1", "b1", "c1", "a2", "b2", "c2", "a3", "b3", "c3"]],
+];
+
+const S = {
+  meta: null, sid: null, sceneWs: null, sceneClients: 0,
+  run: null, runLabel: "", runColor: COLORS[0], runCount: 0, kept: [],
+  t: 0, tEnd: 1, playing: false, lastFrame: 0, lastSent: 0,
+  plots: [], busy: false, live: null, liveBuf: null, demo: -1,
+};
+
+// --- units ----------------------------------------------------------------------------------------
+const FACTORS = { mm: 1e3, mL: 1e6, kPa: 1e-3, ms: 1e3, "mm/s": 1e3, "kN/m": 1e-3, "mm^2": 1e6, mA: 1e3,
+  deg: 1 / DEG, "mA/deg": 1e3 * DEG, "mA*s/deg": 1e3 * DEG, "mA/(deg*s)": 1e3 * DEG, "g/s": 1e3 };
+function toDisplay(v, disp) {
+  if (v === null || v === undefined) return null;
+  if (disp === "degC") return v - 273.15;
+  return v * (FACTORS[disp] ?? 1);
+}
+function fmt(v, digits = 4) {
+  if (v === null || v === undefined || !Number.isFinite(v)) return "";
+  const r = Number(v.toPrecision(digits));
+  return String(r);
+}
+function withUnit(value, disp, unit) {
+  const v = String(value).trim();
+  if (!disp || disp === "1" || disp === unit) return Number(v);
+  return `${v} ${disp}`;
+}
+
+// --- messages -------------------------------------------------------------------------------------
+function say(text, kind = "info") {
+  const m = $("#message");
+  m.hidden = !text;
+  m.textContent = text || "";
+  m.className = "message " + kind;
+}
+function errorText(status, body) {
+  if (body && Array.isArray(body.detail)) {
+    return body.detail.map((d) => d.msg || JSON.stringify(d)).join("; ");
+  }
+  if (body && typeof body.detail === "string") return body.detail;
+  return `the server answered ${status}`;
+}
+async function api(path, body, { method = "POST" } = {}) {
+  let res;
+  try {
+    res = await fetch(path, {
+      method, headers: body ? { "Content-Type": "application/json" } : {},
+      body: body ? JSON.stringify(body) : undefined,
+    });
+  } catch (e) {
+    throw Object.assign(new Error("The server cannot be reached: is it running? (" + e.message + ")"), { status: 0 });
+  }
+  let data = null;
+  const text = await res.text();
+  try { data = text ? JSON.parse(text) : null; } catch { data = null; }
+  if (!res.ok) {
+    const prefix = res.status === 422 ? "Bad value: " : res.status >= 500 ? `Server error (${res.status}): ` : `Error ${res.status}: `;
+    const err = new Error(prefix + errorText(res.status, data ?? text.slice(0, 200)));
+    err.status = res.status; err.body = data;
+    throw err;
+  }
+  return data;
+}
+function markBad(err) {
+  $$(".prow input.bad, fieldset input.bad").forEach((el) => el.classList.remove("bad"));
+  const items = (err && err.body && Array.isArray(err.body.detail)) ? err.body.detail : [];
+  for (const d of items) {
+    const loc = d.loc || [];
+    const name = loc[loc.length - 1];
+    const el = document.querySelector(`[data-param="${name}"]`) || document.querySelector(`[data-scenario="${name}"]`);
+    if (el) el.classList.add("bad");
+  }
+}
+
+// --- the parameter panel --------------------------------------------------------------------------
+function paramRows() { return S.meta ? S.meta.parameters : []; }
+function presetValues(name) { return (S.meta.presets[name] || S.meta.presets.paper).values; }
+
+function buildPanel() {
+  const sel = $("#preset");
+  sel.innerHTML = "";
+  for (const name of Object.keys(S.meta.presets)) {
+    const o = document.createElement("option"); o.value = name; o.textContent = name; sel.appendChild(o);
+  }
+  const box = $("#params");
+  box.innerHTML = "";
+  const byName = Object.fromEntries(paramRows().map((r) => [r.name, r]));
+  const placed = new Set();
+  const groups = GROUPS.map(([title, names]) => [title, names.filter((n) => byName[n])]);
+  const rest = paramRows().map((r) => r.name).filter((n) => !GROUPS.some(([, ns]) => ns.includes(n)));
+  if (rest.length) groups.push(["Other", rest]);
+  for (const [title, names] of groups) {
+    const g = document.createElement("div"); g.className = "group";
+    g.innerHTML = `<h4>${title}</h4>`;
+    for (const n of names) {
+      const r = byName[n]; placed.add(n);
+      const row = document.createElement("div"); row.className = "prow"; row.dataset.name = n;
+      const range = r.display_range ? `allowed ${r.display_range[0]} .. ${r.display_range[1]} ${r.display_unit}` : "";
+      row.title = `${r.description || ""} ${range}`.trim();
+      let input;
+      if (r.choices && r.choices.length) {
+        input = document.createElement("select");
+        for (const c of r.choices) { const o = document.createElement("option"); o.value = c; o.textContent = c; input.appendChild(o); }
+      } else {
+        input = document.createElement("input"); input.type = "text"; input.inputMode = "decimal";
+        if (r.nullable) input.placeholder = "auto";
+      }
+      input.dataset.param = n; input.id = "p-" + n;
+      input.addEventListener("change", () => { markChanged(); input.classList.remove("bad"); });
+      const unit = r.display_unit && r.display_unit !== "1" ? r.display_unit : "";
+      row.innerHTML = `<label class="pname" for="p-${n}">${n}</label>`;
+      row.appendChild(input);
+      const u = document.createElement("span"); u.className = "punit"; u.textContent = unit; row.appendChild(u);
+      const d = document.createElement("div"); d.className = "pdesc"; d.textContent = `${(r.description || "").split(". ")[0]}${range ? " (" + range + ")" : ""}`;
+      row.appendChild(d);
+      g.appendChild(row);
+    }
+    box.appendChild(g);
+  }
+  setPreset("paper");
+}
+
+function displayValueOf(r, si) {
+  if (r.choices && r.choices.length) return si ?? "";
+  if (si === null || si === undefined) return "";
+  return fmt(toDisplay(si, r.display_unit), 6);
+}
+function setPreset(name) {
+  $("#preset").value = name;
+  $("#preset-desc").textContent = (S.meta.presets[name] || {}).description || "";
+  const vals = presetValues(name);
+  for (const r of paramRows()) {
+    const el = document.getElementById("p-" + r.name);
+    if (el) { el.value = displayValueOf(r, vals[r.name]); el.classList.remove("bad"); }
+  }
+  markChanged();
+}
+function markChanged() {
+  const vals = presetValues($("#preset").value);
+  for (const r of paramRows()) {
+    const el = document.getElementById("p-" + r.name);
+    if (el) el.classList.toggle("changed", el.value !== displayValueOf(r, vals[r.name]));
+  }
+}
+function setParam(name, displayValue) {
+  const el = document.getElementById("p-" + name);
+  if (!el) return;
+  el.value = String(displayValue);
+  markChanged();
+}
+/** The parameter overrides (unit strings) that differ from the preset; throws on text that is no number. */
+function overrides() {
+  const vals = presetValues($("#preset").value);
+  const out = {};
+  for (const r of paramRows()) {
+    const el = document.getElementById("p-" + r.name);
+    if (!el) continue;
+    if (el.value === displayValueOf(r, vals[r.name])) continue;
+    if (r.choices && r.choices.length) { out[r.name] = el.value; continue; }
+    const txt = el.value.trim();
+    if (txt === "") { if (r.nullable) continue; }
+    if (txt === "" || !Number.isFinite(Number(txt))) {
+      el.classList.add("bad");
+      throw Object.assign(new Error(`Bad value: ${r.name} = "${el.value}" is not a number` +
+        (r.display_range ? `; allowed range ${r.display_range[0]} .. ${r.display_range[1]} ${r.display_unit}` : "")), { status: 422 });
+    }
+    out[r.name] = withUnit(txt, r.display_unit, r.unit);
+  }
+  return out;
+}
+function scenario() {
+  const kind = $("#sc-kind").value;
+  const sc = { kind, t_end: Number($("#sc-tend").value), start: $("#sc-start").value };
+  if (!Number.isFinite(sc.t_end)) throw Object.assign(new Error(`Bad value: t_end = "${$("#sc-tend").value}" is not a number of seconds`), { status: 422 });
+  if (kind === "current_step") sc.current = `${$("#sc-current").value.trim()} mA`;
+  else sc.target = `${$("#sc-target").value.trim()} deg`;
+  return sc;
+}
+function scenarioChanged() {
+  const k = $("#sc-kind").value;
+  $("#sc-target-row").hidden = k === "current_step";
+  $("#sc-current-row").hidden = k !== "current_step";
+}
+
+// --- share URL ------------------------------------------------------------------------------------
+function shareQuery() {
+  const q = new URLSearchParams();
+  q.set("preset", $("#preset").value);
+  q.set("kind", $("#sc-kind").value);
+  if ($("#sc-kind").value === "current_step") q.set("current", $("#sc-current").value); else q.set("target", $("#sc-target").value);
+  q.set("t_end", $("#sc-tend").value);
+  if ($("#sc-start").value !== "unpressurised") q.set("start", $("#sc-start").value);
+  const vals = presetValues($("#preset").value);
+  for (const r of paramRows()) {
+    const el = document.getElementById("p-" + r.name);
+    if (el && el.value !== displayValueOf(r, vals[r.name])) q.set("p." + r.name, el.value);
+  }
+  return q;
+}
+function applyQuery(q) {
+  if (q.get("preset") && S.meta.presets[q.get("preset")]) setPreset(q.get("preset"));
+  if (q.get("kind")) $("#sc-kind").value = q.get("kind");
+  if (q.get("target")) $("#sc-target").value = q.get("target");
+  if (q.get("current")) $("#sc-current").value = q.get("current");
+  if (q.get("t_end")) $("#sc-tend").value = q.get("t_end");
+  if (q.get("start")) $("#sc-start").value = q.get("start");
+  for (const [k, v] of q.entries()) if (k.startsWith("p.")) setParam(k.slice(2), v);
+  scenarioChanged();
+  return [...q.keys()].length > 0;
+}
+
+// --- runs -----------------------------------------------------------------------------------------
+function requestBody() {
+  return { preset: $("#preset").value, params: overrides(), scenario: scenario(), output: { n_points: 601, series: SERIES_WANTED } };
+}
+function describe(body) {
+  const sc = body.scenario;
+  const what = sc.kind === "current_step" ? `${sc.kind} ${sc.current}` : `${sc.kind} ${sc.target}`;
+  const ps = Object.entries(body.params).map(([k, v]) => `${k}=${v}`).join(", ");
+  return ps ? `${what}, ${ps}` : what;
+}
+async function runNow({ play = true } = {}) {
+  if (S.busy) return null;
+  stopLive();
+  let body;
+  try { body = requestBody(); } catch (e) { say(e.message, "error"); return null; }
+  S.busy = true; $("#run").disabled = true;
+  say("Running " + describe(body) + " ...");
+  try {
+    const res = await api("/api/simulate", body);
+    markBad(null);
+    S.runCount += 1;
+    S.run = res; S.runLabel = `#${S.runCount} ${describe(body)}`;
+    S.runColor = nextColor();
+    S.tEnd = res.series.t[res.series.t.length - 1];
+    S.t = 0;
+    history.replaceState(null, "", "?" + shareQuery().toString());
+    drawPlots(); renderTable(); sendRun();
+    const m = res.metrics && res.metrics.p2;
+    say(`Done: ${S.runLabel}. p2 settles (2 %) in ${m && m.settling_time_2pct != null ? m.settling_time_2pct.toFixed(3) + " s" : "no time (not settled)"}.`, "ok");
+    if (play) setPlaying(true); else setTime(0);
+    return res;
+  } catch (e) {
+    markBad(e); say(e.message, "error"); return null;
+  } finally {
+    S.busy = false; $("#run").disabled = false;
+  }
+}
+function nextColor() {
+  const used = new Set(S.kept.map((k) => k.color));
+  return COLORS.find((c) => !used.has(c)) || COLORS[S.runCount % COLORS.length];
+}
+function keepRun() {
+  if (!S.run) { say("Run something first, then keep it to compare.", "error"); return; }
+  if (S.kept.some((k) => k.res === S.run)) { say("This run is kept already."); return; }
+  S.kept.push({ res: S.run, label: S.runLabel, color: S.runColor });
+  S.runColor = nextColor();
+  drawPlots(); renderTable();
+  say(`Kept ${S.runLabel}. Change a parameter and Run: both traces show, a colour each.`, "ok");
+}
+function clearCompare() { S.kept = []; if (S.run) S.runColor = COLORS[0]; drawPlots(); renderTable(); }
+
+// --- plots ----------------------------------------------------------------------------------------
+function displaySeries(res, key) {
+  const s = res.series, p0 = (res.params && res.params.p0) || 101325;
+  const a = s[key] || [];
+  switch (key) {
+    case "p2": return a.map((v) => v == null ? null : (v - p0) / 1e3);
+    case "y": case "v": case "current": return a.map((v) => v == null ? null : v * 1e3);
+    case "theta": case "setpoint": return a.map((v) => v == null ? null : v / DEG);
+    default: return a;
+  }
+}
+function interpOnto(t, tx, ya) {
+  const out = new Array(t.length); let j = 0;
+  for (let i = 0; i < t.length; i++) {
+    const x = t[i];
+    if (x < tx[0] || x > tx[tx.length - 1]) { out[i] = null; continue; }
+    while (j < tx.length - 2 && tx[j + 1] < x) j++;
+    const x0 = tx[j], x1 = tx[j + 1] ?? x0, y0 = ya[j], y1 = ya[j + 1] ?? y0;
+    out[i] = (y0 == null || y1 == null) ? null : x1 === x0 ? y0 : y0 + (y1 - y0) * (x - x0) / (x1 - x0);
+  }
+  return out;
+}
+function plotWidth() { return Math.max(320, $("#plots-col").clientWidth - 14); }
+function drawPlots(liveData) {
+  for (const p of S.plots) p.u.destroy();
+  S.plots = [];
+  const box = $("#plots"); box.innerHTML = "";
+  const runs = liveData ? [] : [...S.kept.map((k) => ({ res: k.res, label: k.label, color: k.color })),
+    ...(S.run ? [{ res: S.run, label: S.runLabel, color: S.runColor }] : [])];
+  const t = liveData ? liveData.t : (S.run ? S.run.series.t : [0]);
+  const legend = $("#legend");
+  legend.innerHTML = liveData ? `<span><span class="swatch" style="background:${COLORS[0]}"></span> live</span>` :
+    runs.map((r) => `<span><span class="swatch" style="background:${r.color}"></span> ${escapeHtml(r.label)}</span>`).join("");
+  const h = Math.max(110, Math.floor((window.innerHeight - 190) / PLOTS.length) - 26);
+  for (const spec of PLOTS) {
+    const div = document.createElement("div"); div.className = "plot"; div.dataset.key = spec.key; box.appendChild(div);
+    const data = [t];
+    const series = [{ label: "t (s)" }];
+    if (liveData) {
+      data.push(liveData[spec.key]); series.push({ label: "live", stroke: COLORS[0], width: 2 });
+      if (spec.key === "theta") { data.push(liveData.setpoint); series.push({ label: "setpoint", stroke: "#888", dash: [6, 4], width: 1 }); }
+    } else {
+      for (const r of runs) {
+        const ys = displaySeries(r.res, spec.key);
+        data.push(r.res === S.run ? ys : interpOnto(t, r.res.series.t, ys));
+        series.push({ label: r.label.slice(0, 24), stroke: r.color, width: r.res === S.run ? 2 : 1.5 });
+      }
+      if (spec.key === "theta" && S.run && S.run.series.setpoint) {
+        data.push(displaySeries(S.run, "setpoint")); series.push({ label: "setpoint", stroke: "#999", dash: [6, 4], width: 1 });
+      }
+    }
+    const u = new uPlot({
+      title: `${spec.title} (${spec.unit})`, width: plotWidth(), height: h,
+      legend: { show: false }, cursor: { drag: { x: false, y: false }, sync: { key: "apu" } },
+      scales: { x: { time: false } },
+      axes: [{ label: "", size: 28 }, { size: 52 }],
+      series,
+    }, data, div);
+    const cur = document.createElement("div"); cur.className = "cursor"; u.over.appendChild(cur);
+    u.over.addEventListener("click", (ev) => {
+      if (liveData || !S.run) return;
+      setTime(u.posToVal(ev.offsetX, "x"));
+    });
+    S.plots.push({ u, cur, key: spec.key, div });
+  }
+  updateCursor();
+}
+function escapeHtml(s) { return String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]); }
+function updateCursor() {
+  for (const p of S.plots) {
+    const x = p.u.valToPos(S.t, "x");
+    p.cur.style.left = `${x}px`; p.cur.style.height = `${p.u.over.clientHeight}px`;
+    p.cur.style.display = S.run && !S.live ? "block" : "none";
+  }
+}
+
+// --- playback -------------------------------------------------------------------------------------
+function valueAt(key, t) {
+  const s = S.run.series, tt = s.t, a = s[key];
+  if (!a) return null;
+  let lo = 0, hi = tt.length - 1;
+  if (t <= tt[0]) return a[0]; if (t >= tt[hi]) return a[hi];
+  while (hi - lo > 1) { const mid = (lo + hi) >> 1; if (tt[mid] <= t) lo = mid; else hi = mid; }
+  const f = (t - tt[lo]) / (tt[hi] - tt[lo]);
+  return a[lo] + f * (a[hi] - a[lo]);
+}
+function setTime(t, { send = true } = {}) {
+  S.t = Math.min(Math.max(t, 0), S.tEnd);
+  $("#scrub").value = String(Math.round(1000 * S.t / (S.tEnd || 1)));
+  let txt = `t = ${S.t.toFixed(3)} s`;
+  if (S.run) {
+    const p0 = S.run.params ? S.run.params.p0 : 101325;
+    txt += `   theta ${(valueAt("theta", S.t) / DEG).toFixed(1)} deg   p2 ${((valueAt("p2", S.t) - p0) / 1e3).toFixed(1)} kPa g   y ${(valueAt("y", S.t) * 1e3).toFixed(1)} mm`;
+  }
+  $("#clock").textContent = txt;
+  updateCursor();
+  if (send) sendTime(true);
+}
+function setPlaying(on) {
+  if (on && !S.run) { say("Run something first.", "error"); return; }
+  if (on && S.t >= S.tEnd - 1e-9) S.t = 0;
+  S.playing = on;
+  $("#play").textContent = on ? "Pause" : "Play";
+  S.lastFrame = performance.now();
+  if (on) requestAnimationFrame(tick); else sendTime(true);
+}
+function tick(now) {
+  if (!S.playing) return;
+  const dt = Math.min((now - S.lastFrame) / 1000, 0.1);
+  S.lastFrame = now;
+  let t = S.t + dt * Number($("#speed").value);
+  if (t >= S.tEnd) {
+    if ($("#loop").checked) t = 0; else { setTime(S.tEnd); setPlaying(false); return; }
+  }
+  setTime(t, { send: false });
+  sendTime(false);
+  requestAnimationFrame(tick);
+}
+
+// --- the scene link -------------------------------------------------------------------------------
+function newSid() {
+  const a = new Uint8Array(12); crypto.getRandomValues(a);
+  return Array.from(a, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+function wsUrl(path) { return `${location.protocol === "https:" ? "wss:" : "ws:"}//${location.host}${path}`; }
+function connectScene() {
+  S.sid = sessionStorage.getItem("apu-scene-session") || newSid();
+  sessionStorage.setItem("apu-scene-session", S.sid);
+  // The relay reads the id from the viser client's websocket query; the cookie is a fallback.
+  document.cookie = `apu_scene=${S.sid}; path=/viser; SameSite=Strict`;
+  $("#scene").src = `/viser/?websocket=${encodeURIComponent(wsUrl("/viser?session=" + S.sid))}`;
+  openSceneChannel();
+}
+function openSceneChannel() {
+  const ws = new WebSocket(wsUrl("/dashboard/scene?session=" + S.sid));
+  S.sceneWs = ws;
+  ws.onopen = () => { if (S.run) sendRun(); };
+  ws.onmessage = (ev) => {
+    const m = JSON.parse(ev.data);
+    if (m.type === "hello") {
+      S.sceneClients = m.clients;
+      $("#scene-status").textContent = m.clients > 0 ? "scene: connected" : "scene: waiting for the 3D client";
+      if (m.clients > 0 && S.run) sendRun();
+    } else if (m.type === "command") {
+      if (m.action === "play") setPlaying(true);
+      else if (m.action === "pause") setPlaying(false);
+      else if (m.action === "restart") { setTime(0); setPlaying(true); }
+    } else if (m.type === "error") {
+      $("#scene-status").textContent = "scene: " + m.detail;
+    }
+  };
+  ws.onclose = () => { $("#scene-status").textContent = "scene: reconnecting"; setTimeout(openSceneChannel, 2000); };
+}
+function sceneSend(msg) { if (S.sceneWs && S.sceneWs.readyState === 1) S.sceneWs.send(JSON.stringify(msg)); }
+function sendRun() {
+  if (!S.run) return;
+  const s = S.run.series, ser = { t: s.t };
+  for (const k of ["theta", "p2", "y", "current", "F", "gap", "setpoint", "v"]) if (s[k]) ser[k] = s[k];
+  sceneSend({ type: "run", params: S.run.params, series: ser, t: S.t });
+}
+function sendTime(force) {
+  const now = performance.now();
+  if (!force && now - S.lastSent < 33) return;
+  S.lastSent = now;
+  sceneSend({ type: "time", t: S.t });
+}
+
+// --- live mode ------------------------------------------------------------------------------------
+function liveSliderSetup() {
+  const open = $("#live-mode").value === "open_loop";
+  const sl = $("#live-slider");
+  if (open) { sl.min = "0"; sl.max = "100"; sl.step = "0.25"; sl.value = "18"; } else { sl.min = "0"; sl.max = "90"; sl.step = "0.5"; sl.value = "45"; }
+  $("#live-slider-label").firstChild.textContent = open ? "current " : "setpoint ";
+  liveValue();
+}
+function liveValue() {
+  const open = $("#live-mode").value === "open_loop";
+  const v = $("#live-slider").value;
+  $("#live-value").textContent = open ? `${v} mA` : `${v} deg`;
+  return open ? { type: "current", value: `${v} mA` } : { type: "setpoint", value: `${v} deg` };
+}
+function startLive() {
+  if (S.live) return;
+  setPlaying(false);
+  let params;
+  try { params = overrides(); } catch (e) { say(e.message, "error"); return; }
+  const ws = new WebSocket(wsUrl(`/api/live?preset=${encodeURIComponent($("#preset").value)}&speed=1`));
+  S.live = ws;
+  S.liveBuf = { t: [], p2: [], y: [], v: [], theta: [], current: [], setpoint: [] };
+  let lastPlot = 0, lastScene = 0, p0 = presetValues($("#preset").value).p0;
+  if (params.p0 !== undefined) p0 = Number(String(params.p0).split(" ")[0]) * 1e3;
+  $("#live-toggle").textContent = "Stop live";
+  ws.onopen = () => {
+    if (Object.keys(params).length) ws.send(JSON.stringify({ type: "params", values: params }));
+    ws.send(JSON.stringify({ type: "mode", value: $("#live-mode").value }));
+    ws.send(JSON.stringify(liveValue()));
+    say("Live: move the slider; the plate follows.", "ok");
+    drawPlots(S.liveBuf);
+  };
+  ws.onmessage = (ev) => {
+    const m = JSON.parse(ev.data);
+    if (m.type === "error") { say("Live: " + errorText(0, m), "error"); return; }
+    if (m.type !== "state") return;
+    const b = S.liveBuf;
+    b.t.push(m.t); b.p2.push((m.p2 - p0) / 1e3); b.y.push(m.y * 1e3); b.v.push(m.v * 1e3);
+    b.theta.push(m.theta / DEG); b.current.push(m.current * 1e3); b.setpoint.push(m.setpoint == null ? null : m.setpoint / DEG);
+    while (b.t.length && b.t[0] < m.t - 10) for (const k in b) b[k].shift();
+    const now = performance.now();
+    if (now - lastScene > 33) { lastScene = now; sceneSend({ type: "state", t: m.t, theta: m.theta, p2: m.p2, y: m.y, current: m.current, setpoint: m.setpoint }); }
+    if (now - lastPlot > 150) {
+      lastPlot = now;
+      for (const p of S.plots) {
+        const d = [b.t, b[p.key]]; if (p.key === "theta") d.push(b.setpoint);
+        p.u.setData(d);
+      }
+      $("#live-readout").textContent = `t ${m.t.toFixed(2)} s  theta ${(m.theta / DEG).toFixed(1)} deg  p2 ${((m.p2 - p0) / 1e3).toFixed(1)} kPa g  i ${(m.current * 1e3).toFixed(1)} mA`;
+    }
+  };
+  ws.onclose = (ev) => {
+    if (S.live === ws) { S.live = null; $("#live-toggle").textContent = "Start live"; if (ev.code !== 1000 && ev.code !== 1005) say(`Live session closed (${ev.code}${ev.reason ? ": " + ev.reason : ""}).`, "error"); }
+  };
+}
+function stopLive() {
+  if (!S.live) return;
+  const ws = S.live; S.live = null; ws.close(1000);
+  $("#live-toggle").textContent = "Start live";
+  drawPlots(); if (S.run) sendRun();
+}
+
+// --- studies --------------------------------------------------------------------------------------
+let studyPlot = null;
+function showStudy(title, xLabel, yLabel, x, ys, labels, caption) {
+  $("#study-card").hidden = false;
+  $("#study-title").textContent = title;
+  $("#study-caption").textContent = caption || "";
+  if (studyPlot) studyPlot.destroy();
+  const series = [{ label: xLabel }, ...ys.map((_, i) => ({ label: labels[i], stroke: COLORS[i % COLORS.length], width: 2 }))];
+  const w = Math.max(360, $("#study-card").clientWidth - 24);
+  studyPlot = new uPlot({ width: w, height: 260, scales: { x: { time: false } }, series,
+    axes: [{ label: xLabel }, { label: yLabel, size: 56 }], legend: { show: true } }, [x, ...ys], $("#study-plot"));
+}
+async function runStudy(kind) {
+  stopLive();
+  let base;
+  try { base = { preset: $("#preset").value, params: overrides() }; } catch (e) { say(e.message, "error"); return; }
+  const prog = $("#study-progress");
+  const p0v = presetValues(base.preset).p0;
+  try {
+    if (["flapper", "actuator", "n_family"].includes(kind)) {
+      prog.textContent = `computing the ${kind} curve ...`;
+      const c = await api(`/api/static/${kind}`, base);
+      const col = c.columns;
+      if (kind === "flapper") {
+        showStudy("Flapper valve: static p2 against the nozzle-baffle gap (Q1 = Q2)", "gap (mm)", "p2 (kPa gauge)",
+          col.gap.map((v) => v * 1e3), [col.p2_of_gap.map((v) => v == null ? null : (v - p0v) / 1e3)], ["p2"],
+          `n = ${fmt(c.notes.n, 3)}. A smaller gap (more current) throttles the outflow and raises p2.`);
+      } else if (kind === "actuator") {
+        showStudy("Actuator: the chamber pressure that holds each opening", "theta (deg)", "p2 (kPa gauge)",
+          col.theta.map((v) => v / DEG), [col.p2.map((v) => (v - p0v) / 1e3)], ["holding p2"],
+          `The holding pressure peaks at ${fmt((c.notes.peak_p2 - p0v) / 1e3, 3)} kPa gauge near ${fmt(c.notes.peak_theta / DEG, 3)} deg and falls beyond: past the peak a constant pressure cannot hold the plate (the open loop snaps).`);
+      } else {
+        const keys = Object.keys(col).filter((k) => k.startsWith("p2_"));
+        showStudy("Flapper valve curves for several throttling ratios n (d2 scaled)", "gap (mm)", "p2 (kPa gauge)",
+          col.gap.map((v) => v * 1e3), keys.map((k) => col[k].map((v) => v == null ? null : (v - p0v) / 1e3)), keys.map((k) => "n = " + k.slice(4)),
+          "A small n spreads p2 between its limits and bends the curve; a large n narrows the range over which the plate can be controlled.");
+      }
+      prog.textContent = "";
+      say(`Study done: ${kind}.`, "ok");
+      return;
+    }
+    const v = presetValues(base.preset);
+    let cases = [], labels = [];
+    if (kind === "sweep_d1") {
+      const lc0 = v.lc0, d1_0 = v.d1, d2_0 = v.d2, n = d1_0 * d1_0 / (4 * d2_0 * lc0);
+      for (const d1 of [0.25, 0.5, 0.75, 1.0, 1.25]) { const d1m = d1 * 1e-3; cases.push({ d1: d1m, d2: d1m * d1m / (4 * n * lc0) }); labels.push(`d1 = ${d1} mm`); }
+    } else if (kind === "sweep_V") {
+      for (const V of [25, 50, 75, 100, 125]) { cases.push({ V: `${V} mL` }); labels.push(`V = ${V} mL`); }
+    } else {
+      for (const T of [30, 80, 130, 180, 230]) { cases.push({ T2: `${T} degC` }); labels.push(`T2 = ${T} degC`); }
+    }
+    const results = [];
+    for (let i = 0; i < cases.length; i++) {
+      prog.textContent = `case ${i + 1} of ${cases.length}: ${labels[i]} ...`;
+      results.push(await api("/api/simulate", { preset: base.preset, params: { ...base.params, ...cases[i] },
+        scenario: { kind: "feedforward_step", target: "80 deg", t_end: 3 }, output: { n_points: 301, series: ["p2", "theta"] } }));
+    }
+    const t = results[0].series.t;
+    const times = results.map((r, i) => `${labels[i]}: ${r.metrics.p2.settling_time_2pct == null ? "not settled" : r.metrics.p2.settling_time_2pct.toFixed(3) + " s"}`);
+    showStudy(`The paper's sweep of ${kind.slice(6)}: p2 after a feed-forward step to 80 deg`, "t (s)", "p2 (kPa gauge)", t,
+      results.map((r) => displaySeries(r, "p2")), labels, "2 % settling time of p2: " + times.join("; ") + ".");
+    prog.textContent = "";
+    say(`Study done: ${kind}.`, "ok");
+  } catch (e) { prog.textContent = ""; markBad(e); say(e.message, "error"); }
+}
+
+// --- table ----------------------------------------------------------------------------------------
+function renderTable() {
+  const rows = [...S.kept.map((k) => ({ res: k.res, label: k.label, color: k.color })), ...(S.run && !S.kept.some((k) => k.res === S.run) ? [{ res: S.run, label: S.runLabel, color: S.runColor }] : [])];
+  const s = (v, f = 3) => (v == null || !Number.isFinite(v) ? "—" : v.toFixed(f));
+  $("#metrics tbody").innerHTML = rows.map((r) => {
+    const m = r.res.metrics || {}, p = m.p2 || {}, th = m.theta || {};
+    return `<tr><td><span class="swatch" style="background:${r.color}"></span></td><td>${escapeHtml(r.label)}</td>` +
+      `<td>${s(p.settling_time_2pct)} s</td><td>${s(p.t63)} s</td><td>${s(th.final_value == null ? null : th.final_value / DEG, 1)} deg</td>` +
+      `<td>${s(th.settling_time_2pct)} s</td><td>${s(th.overshoot_pct, 1)} %</td></tr>`;
+  }).join("");
+}
+
+// --- export ---------------------------------------------------------------------------------------
+function download(name, blob) {
+  const a = document.createElement("a"); a.href = URL.createObjectURL(blob); a.download = name;
+  document.body.appendChild(a); a.click(); setTimeout(() => { URL.revokeObjectURL(a.href); a.remove(); }, 1000);
+}
+async function exportCsv() {
+  let body; try { body = requestBody(); } catch (e) { say(e.message, "error"); return; }
+  try {
+    const res = await fetch("/api/simulate?format=csv", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+    if (!res.ok) { let d = null; try { d = await res.json(); } catch { /* not JSON */ } throw new Error(errorText(res.status, d)); }
+    download("apu-servo-run.csv", await res.blob());
+  } catch (e) { say("Export failed: " + e.message, "error"); }
+}
+function exportJson() {
+  if (!S.run) { say("Run something first.", "error"); return; }
+  download("apu-servo-run.json", new Blob([JSON.stringify(S.run)], { type: "application/json" }));
+}
+
+// --- guided demo ----------------------------------------------------------------------------------
+const DEMO = [
+  { title: "Open to 80 deg", caption: "Closed loop: a PD controller with feed-forward takes the plate from closed to 80 deg. " +
+      "Watch the chamber fill (its colour is p2), the piston push the rod l1 and turn the crank l2. " +
+      "p2 settles near 62 kPa gauge in about 0.6 s: the paper's response time is this 2 % settling time of p2.",
+    apply() { clearCompare(); setPreset("paper"); setScenario("angle_step", 80, 3); } },
+  { title: "A smaller orifice", caption: "The first run is kept (its colour stays). Now the fixed orifice d1 is 0.5 mm instead of 1 mm: " +
+      "less air flows in, the chamber fills more slowly, and the plate needs more than twice as long (see the table). " +
+      "The paper: a larger d1 or a smaller V makes the system faster.",
+    apply() { if (S.run) keepRun(); setParam("d1", "0.5"); setScenario("angle_step", 80, 3); } },
+  { title: "Why the open loop snaps past 67 deg", caption: "Open loop, a constant 24 mA. The pressure that holds the plate peaks " +
+      "(about 64 kPa gauge near 67 deg) because the aerodynamic load falls faster than the spring stiffens. Past the peak a " +
+      "constant pressure cannot hold the plate: it creeps to about 70 deg, then snaps to the 90 deg stop. Holding 80 deg needs the loop.",
+    apply() { clearCompare(); setPreset("paper"); setScenario("current_step", 24, 4); } },
+  { title: "When the loop oscillates", caption: "The same controller gains with a chamber of 125 mL instead of 50 mL: the pressure " +
+      "lags more, and the loop falls into a limit cycle between about 40 and 90 deg. Stability margins are a real question: " +
+      "try V = 75 mL, or change the gains of the controller.",
+    apply() { setPreset("paper"); setParam("V", "125"); setScenario("angle_step", 80, 4); } },
+];
+function setScenario(kind, value, tEnd) {
+  $("#sc-kind").value = kind;
+  if (kind === "current_step") $("#sc-current").value = String(value); else $("#sc-target").value = String(value);
+  $("#sc-tend").value = String(tEnd);
+  scenarioChanged();
+}
+async function demoGo(i) {
+  if (i < 0 || i >= DEMO.length) return;
+  S.demo = i;
+  const st = DEMO[i];
+  $("#demo").hidden = false;
+  $("#demo-title").textContent = st.title;
+  $("#demo-step").textContent = `step ${i + 1} / ${DEMO.length}`;
+  $("#demo-caption").textContent = st.caption;
+  $("#demo-prev").disabled = i === 0;
+  $("#demo-next").disabled = i === DEMO.length - 1;
+  $("#speed").value = "0.5";
+  st.apply();
+  await runNow({ play: true });
+  $("#demo").dataset.done = String(i + 1);
+}
+
+// --- start ----------------------------------------------------------------------------------------
+async function main() {
+  $$(".tabs button").forEach((b) => b.addEventListener("click", () => {
+    $$(".tabs button").forEach((x) => x.classList.toggle("active", x === b));
+    $$(".tab").forEach((t) => t.classList.toggle("active", t.id === b.dataset.tab));
+  }));
+  $("#run").addEventListener("click", () => runNow());
+  $("#play").addEventListener("click", () => setPlaying(!S.playing));
+  $("#scrub").addEventListener("input", () => { setPlaying(false); setTime(Number($("#scrub").value) / 1000 * S.tEnd); });
+  $("#keep").addEventListener("click", keepRun);
+  $("#clear-compare").addEventListener("click", clearCompare);
+  $("#export-csv").addEventListener("click", exportCsv);
+  $("#export-json").addEventListener("click", exportJson);
+  $("#share").addEventListener("click", async () => {
+    const url = location.origin + location.pathname + "?" + shareQuery().toString();
+    history.replaceState(null, "", url);
+    try { await navigator.clipboard.writeText(url); say("Link copied: " + url, "ok"); } catch { say("Share this link: " + url, "ok"); }
+  });
+  $("#preset").addEventListener("change", () => setPreset($("#preset").value));
+  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); say("Parameters reset to the preset's values."); });
+  $("#sc-kind").addEventListener("change", scenarioChanged);
+  $("#param-filter").addEventListener("input", () => {
+    const q = $("#param-filter").value.toLowerCase();
+    $$(".prow").forEach((r) => { r.hidden = q && !(r.dataset.name.toLowerCase().includes(q) || (r.title || "").toLowerCase().includes(q)); });
+  });
+  $$("[data-study]").forEach((b) => b.addEventListener("click", () => runStudy(b.dataset.study)));
+  $("#live-toggle").addEventListener("click", () => (S.live ? stopLive() : startLive()));
+  $("#live-mode").addEventListener("change", () => { liveSliderSetup(); if (S.live) { S.live.send(JSON.stringify({ type: "mode", value: $("#live-mode").value })); S.live.send(JSON.stringify(liveValue())); } });
+  $("#live-slider").addEventListener("input", () => { const m = liveValue(); if (S.live && S.live.readyState === 1) S.live.send(JSON.stringify(m)); });
+  $("#demo-start").addEventListener("click", () => demoGo(0));
+  $("#demo-next").addEventListener("click", () => demoGo(S.demo + 1));
+  $("#demo-prev").addEventListener("click", () => demoGo(S.demo - 1));
+  $("#demo-exit").addEventListener("click", () => { $("#demo").hidden = true; S.demo = -1; });
+  window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
+
+  connectScene();
+  drawPlots();
+  try {
+    S.meta = await api("/api/params", null, { method: "GET" });
+  } catch (e) { say("Cannot load the parameters: " + e.message, "error"); return; }
+  buildPanel();
+  scenarioChanged();
+  const q = new URLSearchParams(location.search);
+  applyQuery(q);
+  document.body.dataset.ready = "1";
+  await runNow({ play: true });
+}
+main();
