@@ -1,0 +1,830 @@
+"""The compiled path: the servo valve's right-hand side and a stiff integrator in numba.
+
+Why a second form of the physics exists
+---------------------------------------
+The component functions (:mod:`model.flow`, :mod:`model.actuator`, ...) take a pydantic
+:class:`~model.params.ServoParams` and numpy arrays of any shape (``np.where`` over both branches,
+``np.asarray``); numba compiles neither. The functions below are their scalar twins over a flat
+parameter vector ``P`` (indices ``I_*``), one twin per component function, named after it and
+tested against it function by function (``tests/test_fast_accuracy.py``). Change the physics in
+its module first, then here; the tests fail until both agree.
+
+The integrator
+--------------
+RODAS4 (Hairer & Wanner, *Solving ODEs II*, section IV.7): a 6-stage, L-stable, stiffly accurate
+Rosenbrock method of order 4 with an embedded order-3 solution for the error and an order-3 dense
+output. It needs one Jacobian (finite differences) and one 5x5 LU per step and no Newton
+iteration, which suits this small, stiff system (the smoothed Coulomb friction gives a pole near
+-5e3 1/s). The hybrid logic is the one of :mod:`model.system`: off the stops the full Eq. 9 and a
+terminal event at y = 0 or y = stroke (inelastic impact), on a stop the mechanics frozen until the
+net force exceeds the static friction; events are located on the dense output to 1e-12 s. A run
+can stop after a number of output samples and resume from its saved state exactly as if it had
+not stopped, so chunked streams equal whole runs.
+
+Everything is ``cache=True``: the first import after installation compiles (tens of seconds) and
+writes the machine code next to this file (or to ``NUMBA_CACHE_DIR``); later processes load it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# --- the parameter vector ----------------------------------------------------------------------
+(
+    I_P1,
+    I_P0,
+    I_T2,
+    I_TSUP,
+    I_C1,
+    I_K,
+    I_R,
+    I_D1,
+    I_D2,
+    I_LC0,
+    I_TMA,
+    I_TMB,
+    I_TMC,
+    I_TAUTM,
+    I_IMAX,
+    I_V,
+    I_POLY,
+    I_NPOLY,
+    I_A1,
+    I_A01,
+    I_MY,
+    I_KY,
+    I_PRELOAD,
+    I_BY,
+    I_STRIBECK,
+    I_FC,
+    I_FS,
+    I_VST,
+    I_VSM,
+    I_L1,
+    I_L2,
+    I_B0,
+    I_G0,
+    I_LA1,
+    I_LB1,
+    I_LC1,
+    I_LA2,
+    I_LB2,
+    I_LC2,
+    I_LA3,
+    I_LB3,
+    I_LC3,
+    I_LSCALE,
+    # scenario
+    I_KIND,
+    I_TARGET,
+    I_CURRENT,
+    I_I0,
+    I_TSTEP,
+    I_KP,
+    I_KI,
+    I_KD,
+    I_FF,
+    I_IFF,
+    I_PROF_SHAPE,
+    I_PROF_START,
+    I_PROF_END,
+    I_PROF_T0,
+    I_PROF_DUR,
+    I_PROF_OFF,
+    I_PROF_AMP,
+    I_PROF_FREQ,
+    # derived
+    I_STROKE,
+    I_FSTATIC,
+    I_RC,
+    N_P,
+) = range(65)
+
+KIND_FF, KIND_CURRENT, KIND_ANGLE, KIND_PROF_CURRENT, KIND_PROF_SETPOINT = range(5)
+SHAPE_RAMP, SHAPE_SINE, SHAPE_TABLE = range(3)
+FREE, LOW, HIGH = 0, 1, 2
+RAD2DEG = 180.0 / math.pi
+PR_LAMINAR = 0.999  # as model.flow.PR_LAMINAR
+
+
+# --- component twins (each mirrors the function of the same name in its module) ------------------
+@njit(cache=True)
+def critical_ratio(k):
+    """Twin of :func:`model.flow.critical_ratio`."""
+    return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+
+
+@njit(cache=True)
+def _psi_raw(r, k):
+    # r^(2/k) - r^((k+1)/k) = a^2 - r a with a = r^(1/k): one power instead of two
+    a = r ** (1.0 / k)
+    return math.sqrt(max(2.0 * k / (k - 1.0) * (a * a - r * a), 0.0))
+
+
+@njit(cache=True)
+def flow_function(r, k, rc=-1.0):
+    """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio if known."""
+    r = min(max(r, 0.0), 1.0)
+    if r > PR_LAMINAR:
+        return _psi_raw(PR_LAMINAR, k) * (1.0 - r) / (1.0 - PR_LAMINAR)
+    if rc < 0.0:
+        rc = critical_ratio(k)
+    return _psi_raw(min(max(r, rc), PR_LAMINAR), k)
+
+
+@njit(cache=True)
+def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0):
+    """Twin of :func:`model.flow.orifice_flow` (scalar)."""
+    if pa >= pb:
+        pu, pd, tu, sgn = pa, pb, ta, 1.0
+    else:
+        pu, pd, tu, sgn = pb, pa, tb, -1.0
+    r = pd / max(pu, 1e-12)
+    return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc))
+
+
+@njit(cache=True)
+def q_in(p2, P):
+    """Twin of :func:`model.flow.q_in`."""
+    area = math.pi * P[I_D1] ** 2 / 4.0
+    return orifice_flow(area, P[I_C1], P[I_P1], P[I_TSUP], p2, P[I_T2], P[I_K], P[I_R], P[I_RC])
+
+
+@njit(cache=True)
+def q_out(p2, x1, P):
+    """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`)."""
+    area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
+    return orifice_flow(area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC])
+
+
+@njit(cache=True)
+def static_pressure(x1, P, iterations=80):
+    """Twin of :func:`model.flow.static_pressure` (scalar bisection, same iterations)."""
+    lo, hi = P[I_P0], P[I_P1]
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if q_in(mid, P) - q_out(mid, x1, P) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def gap(i, P):
+    """Twin of :func:`model.torque_motor.gap`."""
+    return max(P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]), 0.0)
+
+
+@njit(cache=True)
+def load_force(theta, P):
+    """Twin of :func:`model.aero.load_force`."""
+    td = theta * RAD2DEG
+    f = (
+        P[I_LA1] * math.sin(P[I_LB1] * td + P[I_LC1])
+        + P[I_LA2] * math.sin(P[I_LB2] * td + P[I_LC2])
+        + P[I_LA3] * math.sin(P[I_LB3] * td + P[I_LC3])
+    )
+    return P[I_LSCALE] * f
+
+
+@njit(cache=True)
+def dy_dtheta(theta, P):
+    """Twin of :func:`model.linkage.dy_dtheta`."""
+    l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
+    e = l2 * math.sin(b0) - l1 * math.sin(P[I_G0])
+    h = e - l2 * math.sin(theta + b0)
+    root = math.sqrt(max(l1**2 - h**2, 1e-30))
+    return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
+
+
+@njit(cache=True)
+def spring_force(y, P):
+    """Twin of :func:`model.actuator.spring_force`."""
+    return P[I_KY] * y + P[I_PRELOAD]
+
+
+@njit(cache=True)
+def drive_force(p2, y, theta, P):
+    """Twin of :func:`model.actuator.drive_force`."""
+    return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - load_force(theta, P)
+
+
+@njit(cache=True)
+def friction_force(v, P):
+    """Twin of :func:`model.actuator.friction_force`."""
+    sgn = math.tanh(v / P[I_VSM])
+    if P[I_STRIBECK] > 0.5:
+        return (P[I_FC] + (P[I_FS] - P[I_FC]) * math.exp(-((v / P[I_VST]) ** 2))) * sgn
+    return P[I_FC] * sgn
+
+
+@njit(cache=True)
+def acceleration(p2, y, v, theta, P):
+    """Twin of :func:`model.actuator.acceleration`."""
+    return (drive_force(p2, y, theta, P) - P[I_BY] * v - friction_force(v, P)) / P[I_MY]
+
+
+@njit(cache=True)
+def profile_value(t, P, times, values):
+    """Twin of :func:`model.system._profile_value` (scalar)."""
+    shape = int(P[I_PROF_SHAPE])
+    t0 = P[I_PROF_T0]
+    if shape == SHAPE_RAMP:
+        if P[I_PROF_DUR] <= 0:
+            return P[I_PROF_END] if t >= t0 else P[I_PROF_START]
+        s = min(max((t - t0) / P[I_PROF_DUR], 0.0), 1.0)
+        return P[I_PROF_START] + (P[I_PROF_END] - P[I_PROF_START]) * s
+    if shape == SHAPE_SINE:
+        if t >= t0:
+            return P[I_PROF_OFF] + P[I_PROF_AMP] * math.sin(2 * math.pi * P[I_PROF_FREQ] * (t - t0))
+        return P[I_PROF_OFF]
+    return np.interp(t, times, values)
+
+
+@njit(cache=True)
+def interp(x, xp, fp):
+    """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held)."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    dx = xp[hi] - xp[lo]
+    if dx == 0.0:
+        return fp[lo]
+    return fp[lo] + (fp[hi] - fp[lo]) * ((x - xp[lo]) / dx)
+
+
+@njit(cache=True)
+def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
+    """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
+    (current, setpoint, integrator rate)."""
+    kind = int(P[I_KIND])
+    before = t < P[I_TSTEP]
+    if kind == KIND_FF:
+        return (P[I_I0] if before else P[I_IFF]), P[I_TARGET], 0.0
+    if kind == KIND_CURRENT:
+        return (P[I_I0] if before else P[I_CURRENT]), math.nan, 0.0
+    if kind == KIND_PROF_CURRENT:
+        return profile_value(t, P, times, values), math.nan, 0.0
+    sp = P[I_TARGET] if kind == KIND_ANGLE else profile_value(t, P, times, values)
+    v, xi = x[2], x[3]
+    e = sp - theta
+    ff = interp(sp, th_grid, iff_grid) if P[I_FF] > 0.5 else 0.0
+    u = ff + P[I_KP] * e + P[I_KI] * xi - P[I_KD] * v / dy_dtheta(theta, P)
+    i = min(max(u, 0.0), P[I_IMAX])
+    windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
+    dxi = 0.0 if (windup or P[I_KI] == 0.0) else e
+    if kind == KIND_ANGLE and before:
+        i = P[I_I0]
+        dxi = 0.0
+    return i, sp, dxi
+
+
+@njit(cache=True)
+def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
+    """Twin of :func:`model.system.rhs`, writing dx/dt into ``out``."""
+    p2, y, v, ia = x[0], x[1], x[2], x[4]
+    theta = interp(y, y_grid, th_grid)
+    i_cmd, _sp, dxi = command_at(t, x, theta, P, th_grid, iff_grid, times, values)
+    tau = P[I_TAUTM]
+    i_coil = ia if tau > 0 else i_cmd
+    x1 = gap(i_coil, P)
+    net = q_in(p2, P) - q_out(p2, x1, P)
+    if P[I_POLY] < 0.5:
+        dp2 = P[I_R] * P[I_T2] / P[I_V] * net
+    else:
+        vol = P[I_V] + P[I_A1] * y
+        dp2 = P[I_NPOLY] * (P[I_R] * P[I_T2] * net - p2 * P[I_A1] * v) / vol
+    out[0] = dp2
+    if mode == FREE:
+        out[1] = v
+        out[2] = acceleration(p2, y, v, theta, P)
+    else:
+        out[1] = 0.0
+        out[2] = 0.0
+    out[3] = dxi
+    out[4] = (i_cmd - ia) / tau if tau > 0 else 0.0
+
+
+@njit(cache=True)
+def net_drive(x, P, th_grid, y_grid):
+    """Twin of :func:`model.system._net_drive`."""
+    return drive_force(x[0], x[1], interp(x[1], y_grid, th_grid), P)
+
+
+@njit(cache=True)
+def mode_at_rest(x, P, th_grid, y_grid):
+    """Twin of :func:`model.system._mode_at_rest`."""
+    if x[1] <= 0.0 and net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
+        return LOW
+    if x[1] >= P[I_STROKE] and -net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
+        return HIGH
+    return FREE
+
+
+@njit(cache=True)
+def event_value(j, x, mode, P, th_grid, y_grid):
+    """The event functions of :func:`model.system._events`: j = 0, 1 off the stops, 0 on one."""
+    if mode == FREE:
+        return x[1] if j == 0 else x[1] - P[I_STROKE]
+    sign = 1.0 if mode == LOW else -1.0
+    return sign * net_drive(x, P, th_grid, y_grid) - P[I_FSTATIC]
+
+
+@njit(cache=True)
+def _crossed(g0, g1, direction):
+    if direction > 0:
+        return g0 <= 0.0 <= g1
+    return g0 >= 0.0 >= g1
+
+
+# --- RODAS4 coefficients (Hairer & Wanner, Solving ODEs II, IV.7; "RODAS4" set) -------------------
+GAMMA = 0.25
+C2, C3, C4 = 0.386, 0.21, 0.63
+D1, D2, D3, D4 = 0.25, -0.1043, 0.1035, -0.03620000000000023
+A21 = 1.544
+A31, A32 = 0.9466785280815826, 0.2557011698983284
+A41, A42, A43 = 3.314825187068521, 2.896124015972201, 0.9986419139977817
+A51, A52, A53, A54 = 1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950
+C21 = -5.6688
+C31, C32 = -2.430093356833875, -0.2063599157091915
+C41, C42, C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
+C51, C52, C53, C54 = 7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160
+C61, C62, C63, C64, C65 = (
+    8.083246795921522,
+    -7.981132988064893,
+    -31.52159432874371,
+    16.31930543123136,
+    -6.058818238834054,
+)
+DD21, DD22, DD23, DD24, DD25 = (
+    10.12623508344586,
+    -7.487995877610167,
+    -34.80091861555747,
+    -7.992771707568823,
+    1.025137723295662,
+)
+DD31, DD32, DD33, DD34, DD35 = (
+    -0.6762803392801253,
+    6.087714651680015,
+    16.43084320892478,
+    24.76722511418386,
+    -6.594389125716872,
+)
+SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
+
+
+@njit(cache=True)
+def _lu(a, piv):
+    """In-place LU with partial pivoting of a small dense matrix; False if singular."""
+    n = a.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(a[k, k])
+        for r in range(k + 1, n):
+            if abs(a[r, k]) > big:
+                big = abs(a[r, k])
+                p = r
+        piv[k] = p
+        if big == 0.0:
+            return False
+        if p != k:
+            for c in range(n):
+                a[k, c], a[p, c] = a[p, c], a[k, c]
+        inv = 1.0 / a[k, k]
+        for r in range(k + 1, n):
+            a[r, k] *= inv
+            f = a[r, k]
+            if f != 0.0:
+                for c in range(k + 1, n):
+                    a[r, c] -= f * a[k, c]
+    return True
+
+
+@njit(cache=True)
+def _lu_solve(a, piv, b):
+    n = a.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            b[k], b[p] = b[p], b[k]
+    for r in range(1, n):
+        s = b[r]
+        for c in range(r):
+            s -= a[r, c] * b[c]
+        b[r] = s
+    for r in range(n - 1, -1, -1):
+        s = b[r]
+        for c in range(r + 1, n):
+            s -= a[r, c] * b[c]
+        b[r] = s / a[r, r]
+
+
+@njit(cache=True)
+def _dense(s, y0, d1, d2, d3, out):
+    """RODAS dense output: y0 + s (d1 + (1 - s) (d2 + s d3)), s in [0, 1]."""
+    for i in range(y0.shape[0]):
+        out[i] = y0[i] + s * (d1[i] + (1.0 - s) * (d2[i] + s * d3[i]))
+
+
+# integrator state vector (floats) indices
+S_T, S_H, S_HACC, S_ERRACC, S_TEND, S_RTOL, S_HMAX, S_SEG0, N_S = range(9)
+# integer state indices
+J_MODE, J_K, J_NACC, J_NREJ, J_NFEV, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG = range(10)
+ST_RUNNING, ST_DONE, ST_CHUNK, ST_FAILED, ST_CHATTER, ST_MAXSTEPS = range(6)
+MAX_EVENTS = 2000
+
+
+@njit(cache=True)
+def integrate_chunk(
+    S,
+    J,
+    x,
+    atol,
+    t_eval,
+    X_out,
+    ev_t,
+    ev_kind,
+    P,
+    th_grid,
+    y_grid,
+    iff_grid,
+    times,
+    values,
+    max_samples,
+    max_steps,
+):
+    """Advance the hybrid integration, writing samples of ``t_eval`` into ``X_out`` (5, n).
+
+    Stops at the end of the run, or once ``max_samples`` new samples are written (after a whole
+    step, so that resuming from ``S``, ``J``, ``x`` continues the same steps). Events are logged
+    into ``ev_t`` / ``ev_kind`` (0 closed stop, 1 open stop, 2 leaves closed stop, 3 leaves open
+    stop). Returns the status in ``J[J_STATUS]``.
+    """
+    n = 5
+    n_eval = t_eval.shape[0]
+    f0 = np.empty(n)
+    f1 = np.empty(n)
+    ft = np.empty(n)
+    fx = np.zeros(n)
+    xn = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    dd1 = np.empty(n)
+    dd2 = np.empty(n)
+    dd3 = np.empty(n)
+    xi = np.empty(n)
+    xo = np.empty(n)
+    jac = np.empty((n, n))
+    E = np.empty((n, n))
+    piv = np.empty(n, dtype=np.int64)
+    t_end = S[S_TEND]
+    rtol = S[S_RTOL]
+    hmax = S[S_HMAX]
+    time_dependent = int(P[I_KIND]) >= KIND_PROF_CURRENT
+    t_step = P[I_TSTEP]
+    written = 0
+    steps = 0
+    J[J_STATUS] = ST_RUNNING
+    while True:
+        t = S[S_T]
+        mode = J[J_MODE]
+        if J[J_NEWSEG] == 1:
+            # a segment starts at t: its first sample, the chatter guard
+            J[J_NEWSEG] = 0
+            J[J_SEG] += 1
+            if J[J_SEG] > 2000 or J[J_STALL] > 50:
+                J[J_STATUS] = ST_CHATTER
+                return
+            while J[J_K] < n_eval and t_eval[J[J_K]] <= t:
+                for i in range(n):
+                    X_out[i, J[J_K]] = x[i]
+                J[J_K] += 1
+                written += 1
+        if t >= t_end:
+            J[J_STATUS] = ST_DONE
+            return
+        if written >= max_samples:
+            J[J_STATUS] = ST_CHUNK
+            return
+        if steps >= max_steps:
+            J[J_STATUS] = ST_MAXSTEPS
+            return
+        h = min(S[S_H], hmax, t_end - t)
+        # land on the step time: the command jumps there
+        if t < t_step < t + h:
+            h = t_step - t
+        # Jacobian by forward differences (mode's right-hand side)
+        rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f0)
+        J[J_NFEV] += 1
+        for j in range(n):
+            # columns that are exactly zero, or multiply stage increments that are exactly zero
+            if (
+                (j == 3 and P[I_KI] == 0.0)
+                or (j == 4 and P[I_TAUTM] <= 0.0)
+                or (j in (1, 2) and mode != FREE)
+            ):
+                for i in range(n):
+                    jac[i, j] = 0.0
+                continue
+            J[J_NFEV] += 1
+            xj = x[j]
+            d = 1.4901161193847656e-08 * max(abs(xj), 1e3 * atol[j])
+            x[j] = xj + d
+            rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+            x[j] = xj
+            for i in range(n):
+                jac[i, j] = (f1[i] - f0[i]) / d
+        if time_dependent:
+            dt = 1.4901161193847656e-08 * max(abs(t), 1e-3)
+            rhs_into(t + dt, x, mode, P, th_grid, y_grid, iff_grid, times, values, ft)
+            J[J_NFEV] += 1
+            for i in range(n):
+                fx[i] = (ft[i] - f0[i]) / dt
+        accepted = False
+        while not accepted:
+            steps += 1
+            if steps >= max_steps:
+                J[J_STATUS] = ST_MAXSTEPS
+                return
+            if h < 1e-14 * max(1.0, abs(t)):
+                J[J_STATUS] = ST_FAILED
+                return
+            fac = 1.0 / (h * GAMMA)
+            for i in range(n):
+                for j in range(n):
+                    E[i, j] = -jac[i, j]
+                E[i, i] += fac
+            if not _lu(E, piv):
+                h *= 0.5
+                continue
+            # stage 1
+            for i in range(n):
+                k1[i] = f0[i] + h * D1 * fx[i]
+            _lu_solve(E, piv, k1)
+            # stage 2
+            for i in range(n):
+                xn[i] = x[i] + A21 * k1[i]
+            rhs_into(t + C2 * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+            for i in range(n):
+                k2[i] = f1[i] + C21 / h * k1[i] + h * D2 * fx[i]
+            _lu_solve(E, piv, k2)
+            # stage 3
+            for i in range(n):
+                xn[i] = x[i] + A31 * k1[i] + A32 * k2[i]
+            rhs_into(t + C3 * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+            for i in range(n):
+                k3[i] = f1[i] + (C31 * k1[i] + C32 * k2[i]) / h + h * D3 * fx[i]
+            _lu_solve(E, piv, k3)
+            # stage 4
+            for i in range(n):
+                xn[i] = x[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i]
+            rhs_into(t + C4 * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+            for i in range(n):
+                k4[i] = f1[i] + (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h + h * D4 * fx[i]
+            _lu_solve(E, piv, k4)
+            # stage 5
+            for i in range(n):
+                xn[i] = x[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]
+            rhs_into(t + h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+            for i in range(n):
+                k5[i] = f1[i] + (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]) / h
+            _lu_solve(E, piv, k5)
+            # embedded solution, then stage 6 gives the solution and the error
+            for i in range(n):
+                xn[i] += k5[i]
+            rhs_into(t + h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+            for i in range(n):
+                k6[i] = f1[i] + (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]) / h
+            _lu_solve(E, piv, k6)
+            J[J_NFEV] += 5
+            err = 0.0
+            finite = True
+            for i in range(n):
+                xn[i] += k6[i]
+                sk = atol[i] + rtol * max(abs(x[i]), abs(xn[i]))
+                err += (k6[i] / sk) ** 2
+                if not math.isfinite(xn[i]):
+                    finite = False
+            err = math.sqrt(err / n)
+            if not finite or not math.isfinite(err):
+                J[J_NREJ] += 1
+                h *= 0.25
+                continue
+            fac_new = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**0.25 / SAFE))
+            h_new = h / fac_new
+            if err <= 1.0:
+                accepted = True
+                if J[J_NACC] >= 1:
+                    facgus = (S[S_HACC] / h) * (err**2 / S[S_ERRACC]) ** 0.25 / SAFE
+                    facgus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, facgus))
+                    fac_new = max(fac_new, facgus)
+                    h_new = h / fac_new
+                S[S_HACC] = h
+                S[S_ERRACC] = max(1e-2, err)
+                J[J_NACC] += 1
+            else:
+                J[J_NREJ] += 1
+                if J[J_NACC] == 0:
+                    h_new = 0.1 * h  # first step too large: cut hard
+                h = h_new
+        # accepted step t -> t + h: dense output coefficients
+        for i in range(n):
+            xo[i] = x[i]
+            dd1[i] = xn[i] - x[i]
+            dd2[i] = DD21 * k1[i] + DD22 * k2[i] + DD23 * k3[i] + DD24 * k4[i] + DD25 * k5[i]
+            dd3[i] = DD31 * k1[i] + DD32 * k2[i] + DD33 * k3[i] + DD34 * k4[i] + DD35 * k5[i]
+        t_new = t + h
+        S[S_H] = h_new
+        # events on this step
+        n_events = 2 if mode == FREE else 1
+        hit_t = math.inf
+        hit_j = -1
+        for j in range(n_events):
+            direction = -1 if (mode == FREE and j == 0) else 1
+            g0 = event_value(j, xo, mode, P, th_grid, y_grid)
+            g1 = event_value(j, xn, mode, P, th_grid, y_grid)
+            if not _crossed(g0, g1, direction):
+                continue
+            if g0 == 0.0:
+                tr = t
+            else:
+                # bisection on the dense output (the event functions are monotone enough here)
+                a, b = 0.0, 1.0
+                ga = g0
+                for _ in range(200):
+                    if (b - a) * h <= 1e-12:
+                        break
+                    m = 0.5 * (a + b)
+                    _dense(m, xo, dd1, dd2, dd3, xi)
+                    gm = event_value(j, xi, mode, P, th_grid, y_grid)
+                    if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
+                        a, ga = m, gm
+                    else:
+                        b = m
+                tr = t + b * h
+            if tr < hit_t:
+                hit_t = tr
+                hit_j = j
+        t_stop = hit_t if hit_j >= 0 else t_new
+        # samples up to t_stop (inclusive)
+        while J[J_K] < n_eval and t_eval[J[J_K]] <= t_stop:
+            tk = t_eval[J[J_K]]
+            if hit_j < 0 and tk == t_new:
+                for i in range(n):
+                    X_out[i, J[J_K]] = xn[i]
+            else:
+                _dense((tk - t) / h, xo, dd1, dd2, dd3, xi)
+                for i in range(n):
+                    X_out[i, J[J_K]] = xi[i]
+            J[J_K] += 1
+            written += 1
+        if hit_j < 0:
+            S[S_T] = t_new
+            for i in range(n):
+                x[i] = xn[i]
+            continue
+        # a terminal event: reset the state, switch the mode, start a new segment
+        xe = xi
+        _dense((hit_t - t) / h, xo, dd1, dd2, dd3, xe)
+        if hit_t - S[S_SEG0] < 1e-9:
+            J[J_STALL] += 1
+        else:
+            J[J_STALL] = 0
+        nev = J[J_NEV]
+        if mode == FREE:
+            xe[1] = 0.0 if hit_j == 0 else P[I_STROKE]
+            xe[2] = 0.0
+            new_mode = mode_at_rest(xe, P, th_grid, y_grid)
+            kind = 0 if hit_j == 0 else 1
+        else:
+            new_mode = FREE
+            kind = 2 if mode == LOW else 3
+        if nev < ev_t.shape[0]:
+            ev_t[nev] = hit_t
+            ev_kind[nev] = kind
+        J[J_NEV] = nev + 1
+        J[J_MODE] = new_mode
+        S[S_T] = hit_t
+        S[S_SEG0] = hit_t
+        for i in range(n):
+            x[i] = xe[i]
+        J[J_NEWSEG] = 1
+        J[J_NACC] = 0
+        S[S_H] = min(S[S_H], h)
+
+
+# --- the Python side: packing and the chunked driver ---------------------------------------------
+_KINDS = {"feedforward_step": KIND_FF, "current_step": KIND_CURRENT, "angle_step": KIND_ANGLE}
+_SHAPES = {"ramp": SHAPE_RAMP, "sine": SHAPE_SINE, "table": SHAPE_TABLE}
+EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open stop")
+_EMPTY = np.zeros(1)
+
+
+def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
+    p, sc = ctx.p, ctx.sc
+    P = np.zeros(N_P)
+    vals = {
+        I_P1: p.p1, I_P0: p.p0, I_T2: p.T2, I_TSUP: p.T_supply, I_C1: p.C1, I_K: p.k, I_R: p.R,
+        I_D1: p.d1, I_D2: p.d2, I_LC0: p.lc0, I_TMA: p.tm_a0, I_TMB: p.tm_b0, I_TMC: p.tm_c0,
+        I_TAUTM: p.tau_tm, I_IMAX: p.i_max, I_V: p.V, I_POLY: float(p.chamber == "polytropic"),
+        I_NPOLY: p.n_poly, I_A1: p.A1, I_A01: p.A01, I_MY: p.my, I_KY: p.ky, I_PRELOAD: p.preload,
+        I_BY: p.By, I_STRIBECK: float(p.friction == "stribeck"), I_FC: p.Fc, I_FS: p.Fs,
+        I_VST: p.v_stribeck, I_VSM: p.v_smooth, I_L1: p.l1, I_L2: p.l2, I_B0: p.b0, I_G0: p.g0,
+        I_LA1: p.a1, I_LB1: p.b1, I_LC1: p.c1, I_LA2: p.a2, I_LB2: p.b2, I_LC2: p.c2,
+        I_LA3: p.a3, I_LB3: p.b3, I_LC3: p.c3, I_LSCALE: p.load_scale,
+        I_TARGET: sc.target, I_CURRENT: math.nan if sc.current is None else sc.current,
+        I_I0: sc.initial_current, I_TSTEP: sc.t_step, I_KP: sc.controller.kp, I_KI: sc.controller.ki,
+        I_KD: sc.controller.kd, I_FF: float(sc.controller.feedforward), I_IFF: ctx.i_ff_target,
+        I_STROKE: ctx.stroke, I_FSTATIC: ctx.f_static, I_RC: critical_ratio(p.k),
+    }  # fmt: skip
+    for i, v in vals.items():
+        P[i] = v
+    times, values = _EMPTY, _EMPTY
+    if sc.kind == "profile":
+        pr = sc.profile
+        P[I_KIND] = KIND_PROF_SETPOINT if pr.of == "setpoint" else KIND_PROF_CURRENT
+        P[I_PROF_SHAPE] = _SHAPES[pr.shape]
+        P[I_PROF_START], P[I_PROF_END], P[I_PROF_T0] = pr.start, pr.end, pr.t0
+        P[I_PROF_DUR], P[I_PROF_OFF], P[I_PROF_AMP], P[I_PROF_FREQ] = (
+            pr.duration, pr.offset, pr.amplitude, pr.frequency,
+        )  # fmt: skip
+        if pr.shape == "table":
+            times, values = np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)
+    else:
+        P[I_KIND] = _KINDS[sc.kind]
+    return P, times, values
+
+
+class CompiledRun:
+    """One hybrid integration on the compiled path, advanced chunk by chunk.
+
+    ``advance(max_samples)`` returns the next samples ``(t, X)`` (X of shape (5, n), stroke not
+    yet clipped); ``done`` tells whether the run reached its end. ``status`` is one of
+    ``ST_*``; events and counters are in ``events()`` and ``stats()``.
+    """
+
+    def __init__(self, ctx, x0: np.ndarray, mode0: int, t_eval: np.ndarray, atol: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+        sv = ctx.sc.solver
+        self.P, self.times, self.values = pack(ctx)
+        self.th, self.yg, self.iff = ctx.theta_grid, ctx.y_grid, ctx.iff_grid
+        self.t_eval = np.ascontiguousarray(t_eval, dtype=float)
+        self.X = np.empty((5, self.t_eval.size))
+        self.x = np.array(x0, dtype=float)
+        self.atol = np.ascontiguousarray(atol, dtype=float)
+        self.S = np.zeros(N_S)
+        self.S[S_T] = float(self.t_eval[0]) if self.t_eval[0] < 0 else 0.0
+        self.S[S_H] = 1e-5 if sv.max_step is None else min(1e-5, sv.max_step)
+        self.S[S_TEND] = float(self.t_eval[-1])
+        self.S[S_RTOL] = sv.rtol
+        self.S[S_HMAX] = math.inf if sv.max_step is None else sv.max_step
+        self.J = np.zeros(10, dtype=np.int64)
+        self.J[J_MODE] = mode0
+        self.J[J_NEWSEG] = 1
+        self.ev_t = np.zeros(MAX_EVENTS)
+        self.ev_kind = np.zeros(MAX_EVENTS, dtype=np.int64)
+        self.done = False
+
+    @property
+    def status(self) -> int:
+        return int(self.J[J_STATUS])
+
+    def advance(self, max_samples: int, max_steps: int = 2_000_000) -> tuple[np.ndarray, np.ndarray]:
+        k0 = int(self.J[J_K])
+        integrate_chunk(
+            self.S, self.J, self.x, self.atol, self.t_eval, self.X, self.ev_t, self.ev_kind,
+            self.P, self.th, self.yg, self.iff, self.times, self.values, max_samples, max_steps,
+        )  # fmt: skip
+        st = int(self.J[J_STATUS])
+        self.done = st != ST_CHUNK
+        k1 = int(self.J[J_K])
+        return self.t_eval[k0:k1], self.X[:, k0:k1]
+
+    def events(self) -> list[dict[str, object]]:
+        n = min(int(self.J[J_NEV]), MAX_EVENTS)
+        return [{"t": float(self.ev_t[j]), "event": EVENT_NAMES[int(self.ev_kind[j])]} for j in range(n)]
+
+    def stats(self) -> dict[str, int]:
+        return {
+            "nfev": int(self.J[J_NFEV]),
+            "segments": int(self.J[J_SEG]),
+            "steps": int(self.J[J_NACC]),
+            "rejected": int(self.J[J_NREJ]),
+        }
