@@ -15,13 +15,32 @@ import types
 import typing
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchema, create_model
 
 from model import Scenario, ServoParams
 from model.params import PRESETS, field_meta
 
 _CACHE: dict[type[BaseModel], type[BaseModel]] = {}
-Number = float | str
+
+
+def _number_or_text(v: Any) -> float | str:
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        raise ValueError(f"expected a number (SI) or a string with a unit, got {type(v).__name__}")
+    if isinstance(v, str) and len(v) > 200:
+        raise ValueError("a unit string is at most 200 characters")
+    if isinstance(v, int):
+        try:
+            return float(v)
+        except OverflowError:
+            raise ValueError(f"{v} is too large to be a number") from None
+    return v
+
+
+Number = Annotated[
+    float | str,
+    PlainValidator(_number_or_text),
+    WithJsonSchema({"anyOf": [{"type": "number"}, {"type": "string", "maxLength": 200}]}),
+]
 
 
 def _input_type(ann: Any) -> Any:
@@ -249,6 +268,8 @@ class Health(BaseModel):
     versions: dict[str, str]
     jobs: dict[str, int]
     dask: bool
+    live_sessions: int = Field(0, description="Open live websocket sessions.")
+    runs: int = Field(0, description="Simulations running now.")
 
 
 class ParamsOut(BaseModel):

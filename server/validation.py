@@ -101,8 +101,8 @@ def complete(item: dict[str, Any], model: type[BaseModel] | None = None) -> dict
     msg = str(item.get("msg", "")).removeprefix("Value error, ")
     field = next((x for x in reversed(loc) if isinstance(x, str)), "")
     ctx = {k: v for k, v in (item.get("ctx") or {}).items() if k != "error"}
-    rng = _range_ctx(model, field)
-    ctx.update(rng)
+    rng = {} if item.get("type") == "limit_exceeded" else _range_ctx(model, field)
+    ctx = {**rng, **ctx}
     if field and field not in msg:
         shown = "" if item.get("type") == "missing" else f" = {_show(item.get('input'))}"
         msg = f"{field}{shown}: {msg}"
@@ -183,10 +183,12 @@ def build_scenario(scenario: BaseModel | None, settings: Settings, loc: Loc = ("
     return sc.model_copy(update={"solver": solver})
 
 
-def grid_size(t_end: float, n_points: int | None, dt: float | None) -> int:
+def grid_size(t_end: float, n_points: int | None, dt: float | None) -> float:
+    """Number of output samples (a float: a tiny dt gives an enormous or infinite count)."""
     if dt is not None:
-        return round(t_end / dt) + 1
-    return 601 if n_points is None else n_points
+        n = t_end / dt
+        return float(round(n) + 1) if math.isfinite(n) else math.inf
+    return float(601 if n_points is None else n_points)
 
 
 def check_output(output: Any, sc: Scenario, settings: Settings, loc: Loc = ("body",)) -> dict[str, Any]:
@@ -205,7 +207,7 @@ def check_output(output: Any, sc: Scenario, settings: Settings, loc: Loc = ("bod
         field = "dt" if dt is not None else "n_points"
         fail(
             [*loc, "output", field],
-            f"{field} = {dt if dt is not None else n_points!r} gives {n} samples, past the server's "
+            f"{field} = {dt if dt is not None else n_points!r} gives {n:.4g} samples, past the server's "
             f"limit of {settings.max_samples}; allowed range 2 .. {settings.max_samples} samples",
             dt if dt is not None else n_points,
             "limit_exceeded",
