@@ -31,7 +31,7 @@ from model.actuator import holding_pressure, static_opening
 from model.aero import load_force, load_torque
 from model.flow import critical_ratio, static_pressure
 from model.linearize import linearize
-from model.linkage import rod_angle, y_of_theta
+from model.linkage import dy_dtheta, rod_angle, y_of_theta
 from model.static import N_FAMILY, actuator_curve, flapper_curve, n_family, torque_motor_curve
 from model.sweeps import apply_case
 from model.torque_motor import gap
@@ -475,7 +475,14 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
     alt_run = _run(alt, sc_ff, npt)
     fig = _time_panels(
         plt,
-        [(f"paper preset (b0 = {base.b0 / DEG:.0f} deg)", base_run, {"lw": 1.6})],
+        [
+            (
+                f"paper preset (b0 = {base.b0 / DEG:.0f} deg, g0 = {base.g0 / DEG:.2f} deg)",
+                base_run,
+                {"lw": 1.6},
+            ),
+            (f"b0 = {alt.b0 / DEG:.0f} deg, g0 = {alt.g0 / DEG:.1f} deg", alt_run, {"lw": 1.2, "ls": "--"}),
+        ],
         "Figs. 13-16: feed-forward step to 80 deg, open loop (the paper's dynamic study)",
         T_BASE,
         hlines={"theta": 80.0},
@@ -832,6 +839,21 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
         th = r["theta"][k] / DEG
         pcl.append((lab, r.metrics["theta"].settling_time_2pct, th.min(), th.max()))
     poles = lin80.poles()
+    p2_alt_end = float(alt_run["p2"][-1])
+    alt_sf = float(static_opening(p2_alt_end, alt)) / DEG
+    alt_sf_lo = float(static_opening(p2_alt_end - alt.Fc / alt.A1, alt)) / DEG
+    # the ripple on the piston speed: the piston's own mode on the spring and the load gradient
+    from scipy.signal import find_peaks
+
+    early = base_run.t < 0.7
+    pk, _ = find_peaks(base_run["v"][early])
+    ripple_hz = 1.0 / float(np.diff(base_run.t[early][pk]).mean()) if pk.size > 2 else math.nan
+    fn = []
+    for th_n in np.linspace(10 * DEG, 50 * DEG, 9):
+        hh = 1e-4
+        dF = float(load_force(th_n + hh, base) - load_force(th_n - hh, base)) / (2 * hh)
+        k_eff = base.ky + dF / float(dy_dtheta(th_n, base))
+        fn.append(math.sqrt(max(k_eff, 0.0) / base.my) / (2 * math.pi))
     # quasi-static effective volume of the growing chamber at the open-loop end point
     th_e = th_final * DEG
     h = 1e-4
@@ -1084,8 +1106,16 @@ supplied) to the peak of the holding pressure, the stable branch an open-loop cu
 
 The baseline: p2 settles (2 %) in {fmt(ts, 3, "s")}, t63 = {fmt(m.t63, 3, "s")}, 10-90 % rise
 {fmt(m.rise_time, 3, "s")}; the piston leaves its stop at t = {leave[0] if leave else math.nan:.3f} s
-(p2 = {p2_break_dyn:.2f} kPa gauge). Sweeps ({T_SWEEP:g} s runs, so that the slowest case settles
-before the end; the V and T2 plots show the first 3 s):
+(p2 = {p2_break_dyn:.2f} kPa gauge). The ripple on the piston speed ({ripple_hz:.1f} Hz) is the
+piston's own mode, sqrt((ky + dF/dy) / my) / 2 pi = {min(fn):.1f} .. {max(fn):.1f} Hz over
+10..50 deg: lightly damped, because By = {base.By:g} N s/m is small and the Coulomb friction does not
+damp once the speed exceeds v_smooth. The dashed curve is the alternative linkage. It ends at
+{th_final_alt:.1f} deg: without friction its final p2 would hold {alt_sf:.1f} deg, but its holding
+pressure is so flat there that the friction band (Fc / A1 = {base.Fc / base.A1 / 1e3:.2f} kPa)
+covers {alt_sf_lo:.1f} .. {alt_sf:.1f} deg.
+
+Sweeps ({T_SWEEP:g} s runs, so that the slowest case settles before the end; the V and T2 plots
+show the first 3 s):
 
 ![d1 sweep](validation/{figs["d1"]})
 
