@@ -68,6 +68,7 @@ T2_VALUES = tuple(273.15 + c for c in (30.0, 80.0, 130.0, 180.0, 230.0))
 
 T_BASE = 3.0  # s, the baseline run (as the CLI's check)
 T_SWEEP = 6.0  # s, long enough for the slowest case (d1 = 0.5 mm) to settle before the end
+T_ALT_LONG = 30.0  # s, the alternative linkage creeps towards its static balance
 T_PHYS = 20.0  # s, the growing chamber settles an order of magnitude slower
 
 
@@ -568,6 +569,8 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
     lin80 = linearize(base, 80 * DEG)
     th_final = float(base_run["theta"][-1]) / DEG
     th_final_alt = float(alt_run["theta"][-1]) / DEG
+    alt_long = _run(alt, sc_ff.model_copy(update={"t_end": T_ALT_LONG}), npt)
+    th_alt_long = float(alt_long["theta"][-1]) / DEG
     i_ff = float(base_run["current"][-1]) * 1e3
 
     def ts_list(st: Study) -> list[float | None]:
@@ -765,7 +768,8 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
             "opening at the end of the open-loop step",
             f"{PAPER['target_deg']:g} deg (the step's target)",
             f"{th_final:.1f} deg at {T_BASE:g} s ({i_ff:.2f} mA); "
-            f"b0 = {alt.b0 / DEG:.0f} deg: {th_final_alt:.1f} deg",
+            f"b0 = {alt.b0 / DEG:.0f} deg: {th_final_alt:.1f} deg, creeping to {th_alt_long:.1f} deg at "
+            f"{T_ALT_LONG:g} s",
             "+- 2 deg",
             _verdict(ok),
         ]
@@ -1031,7 +1035,9 @@ matched to):
   axis (near toggle; the preset's rod stays below {lf["rod_max_deg"]:.1f} deg) and the holding
   pressure barely rises over the last 20 deg (peak {la["ph_peak"]:.2f} kPa gauge at
   {la["ph_peak_deg"]:.1f} deg), so the plate's opening depends on p2 to a few tenths of a kPa. With
-  that linkage the open-loop step ends at {th_final_alt:.1f} deg. The preset keeps the robust
+  that linkage the open-loop step is at {th_final_alt:.1f} deg after {T_BASE:g} s and creeps on, to
+  {th_alt_long:.1f} deg after {T_ALT_LONG:g} s: the linkage that matches the torque peak also
+  nearly lets the open loop reach 80 deg, slowly. The preset keeps the robust
   linkage and reports the torque peak as a known disagreement; the alternative is one
   `--set b0=-26deg --set g0=30.2deg` away. The p2 response time is the same with both
   ({fmt(_ts(alt_run), 3, "s")} with the alternative): in the paper's fixed-volume chamber p2 does
@@ -1109,10 +1115,12 @@ The baseline: p2 settles (2 %) in {fmt(ts, 3, "s")}, t63 = {fmt(m.t63, 3, "s")},
 (p2 = {p2_break_dyn:.2f} kPa gauge). The ripple on the piston speed ({ripple_hz:.1f} Hz) is the
 piston's own mode, sqrt((ky + dF/dy) / my) / 2 pi = {min(fn):.1f} .. {max(fn):.1f} Hz over
 10..50 deg: lightly damped, because By = {base.By:g} N s/m is small and the Coulomb friction does not
-damp once the speed exceeds v_smooth. The dashed curve is the alternative linkage. It ends at
-{th_final_alt:.1f} deg: without friction its final p2 would hold {alt_sf:.1f} deg, but its holding
-pressure is so flat there that the friction band (Fc / A1 = {base.Fc / base.A1 / 1e3:.2f} kPa)
-covers {alt_sf_lo:.1f} .. {alt_sf:.1f} deg.
+damp once the speed exceeds v_smooth. The dashed curve is the alternative linkage. At {T_BASE:g} s it is at
+{th_final_alt:.1f} deg and still creeping (to {th_alt_long:.1f} deg at {T_ALT_LONG:g} s): its final p2
+holds {alt_sf:.1f} deg without friction, but its holding pressure is so flat there that the force
+left to move the piston is small beside the friction (the friction band Fc / A1 =
+{base.Fc / base.A1 / 1e3:.2f} kPa covers {alt_sf_lo:.1f} .. {alt_sf:.1f} deg), and the smooth
+friction law has no true stick: near v = 0 it acts as a {base.Fc / base.v_smooth:.0f} N s/m damper.
 
 Sweeps ({T_SWEEP:g} s runs, so that the slowest case settles before the end; the V and T2 plots
 show the first 3 s):
