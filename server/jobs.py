@@ -268,16 +268,16 @@ class _DaskPool:
 
 
 def _wait_any(futs: set[Any], timeout: float) -> tuple[set[Any], set[Any]]:
+    """The futures that finished within ``timeout`` (local futures, or Dask's, which are polled)."""
     if futs and all(isinstance(f, Future) for f in futs):
         done, rest = wait(futs, timeout=timeout, return_when=FIRST_COMPLETED)
         return set(done), set(rest)
-    from distributed import wait as dwait
-
-    try:
-        res = dwait(list(futs), timeout=timeout, return_when="FIRST_COMPLETED")
-        return set(res.done), set(res.not_done)
-    except TimeoutError:
-        return set(), futs
+    deadline = time.monotonic() + timeout
+    while True:
+        done = {f for f in futs if f.done()}
+        if done or time.monotonic() >= deadline:
+            return done, futs - done
+        time.sleep(0.02)
 
 
 class JobRunner:
