@@ -1,0 +1,43 @@
+# apu-servo: the dashboard, the API and the 3D scene on one port.
+#   docker build -t apu-servo . && docker run -p 8000:8000 apu-servo   ->  http://localhost:8000/
+# The steps are the README's (a venv, `pip install -e .`, `apu-servo serve`), split in two stages
+# so that the image carries no build caches.
+
+# ---- build: a virtual environment with the package and its dependencies ----------------------------
+FROM python:3.11-slim AS build
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+WORKDIR /app
+RUN python -m venv /opt/venv
+ENV PATH=/opt/venv/bin:$PATH
+# dependencies first (a layer that survives source edits), then the source itself
+COPY pyproject.toml README.md ./
+COPY model/__init__.py model/__init__.py
+COPY server/__init__.py server/__init__.py
+RUN pip install -e . && pip uninstall -y apu-servo
+COPY model/ model/
+COPY server/ server/
+COPY frontend_assets/ frontend_assets/
+# editable, as in the README: the page's files stay next to the code at /app
+RUN pip install --no-deps -e . && python -c "import model, server.app"
+
+# ---- run: the venv and the source, as a non-root user ---------------------------------------------
+FROM python:3.11-slim
+ENV PATH=/opt/venv/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    APU_SERVO_HOST=0.0.0.0 \
+    APU_SERVO_PORT=8000 \
+    APU_SERVO_DATA_DIR=/data
+RUN groupadd --system --gid 10001 apu \
+    && useradd --system --uid 10001 --gid apu --no-create-home --shell /usr/sbin/nologin apu \
+    && mkdir -p /data && chown apu:apu /data
+COPY --from=build /opt/venv /opt/venv
+COPY --from=build /app /app
+WORKDIR /app
+USER 10001:10001
+VOLUME ["/data"]
+# uvicorn listens on all interfaces inside the container; viser stays on 127.0.0.1 and is reached
+# only through the FastAPI port (/viser/), so only 8000 is exposed.
+EXPOSE 8000
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4).status == 200 else 1)"]
+CMD ["apu-servo", "serve", "--host", "0.0.0.0", "--port", "8000"]
