@@ -134,7 +134,7 @@ function buildPanel() {
         if (r.nullable) input.placeholder = "auto";
       }
       input.dataset.param = n; input.id = "p-" + n;
-      input.addEventListener("change", () => { markChanged(); input.classList.remove("bad"); });
+      input.addEventListener("change", () => { markChanged(); input.classList.remove("bad"); autoRun(); });
       const unit = r.display_unit && r.display_unit !== "1" ? r.display_unit : "";
       row.innerHTML = `<label class="pname" for="p-${n}">${n}</label>`;
       row.appendChild(input);
@@ -248,7 +248,7 @@ function describe(body) {
   return ps ? `${what}, ${ps}` : what;
 }
 async function runNow({ play = true } = {}) {
-  if (S.busy) return null;
+  if (S.busy) { S.again = true; return null; }
   stopLive();
   let body;
   try { body = requestBody(); } catch (e) { say(e.message, "error"); return null; }
@@ -272,7 +272,15 @@ async function runNow({ play = true } = {}) {
     markBad(e); say(e.message, "error"); return null;
   } finally {
     S.busy = false; $("#run").disabled = false;
+    if (S.again) { S.again = false; setTimeout(() => runNow(), 0); }
   }
+}
+let autoTimer = null;
+/** A changed value re-runs by itself (when "auto-run" is on), a moment after the last change. */
+function autoRun() {
+  if (!$("#autorun").checked) return;
+  clearTimeout(autoTimer);
+  autoTimer = setTimeout(() => runNow(), 300);
 }
 function nextColor() {
   const used = new Set(S.kept.map((k) => k.color));
@@ -343,7 +351,7 @@ function drawPlots(liveData) {
       title: `${spec.title} (${spec.unit})`, width: plotWidth(), height: h,
       legend: { show: false }, cursor: { drag: { x: false, y: false }, sync: { key: "apu" } },
       scales: { x: { time: false } },
-      axes: [{ label: "", size: 28 }, { size: 52 }],
+      axes: [{ label: "", size: 28 }, { size: 52, space: 16 }],
       series,
     }, data, div);
     const cur = document.createElement("div"); cur.className = "cursor"; u.over.appendChild(cur);
@@ -674,7 +682,8 @@ async function main() {
   });
   $("#preset").addEventListener("change", () => setPreset($("#preset").value));
   $("#reset").addEventListener("click", () => { setPreset($("#preset").value); say("Parameters reset to the preset's values."); });
-  $("#sc-kind").addEventListener("change", scenarioChanged);
+  $("#sc-kind").addEventListener("change", () => { scenarioChanged(); autoRun(); });
+  for (const id of ["#sc-target", "#sc-current", "#sc-tend", "#sc-start"]) $(id).addEventListener("change", autoRun);
   $("#param-filter").addEventListener("input", () => {
     const q = $("#param-filter").value.toLowerCase();
     $$(".prow").forEach((r) => { r.hidden = q && !(r.dataset.name.toLowerCase().includes(q) || (r.title || "").toLowerCase().includes(q)); });

@@ -123,9 +123,9 @@ class Geometry:
 
 
 def camera_for(g: Geometry) -> tuple[np.ndarray, np.ndarray]:
-    """A three-quarter view of the whole mechanism: (position, look_at)."""
-    look_at = np.array([0.4 * g.end_x + 0.02, g.e * 0.5, g.duct_z * 0.5])
-    return look_at + np.array([-0.03, -0.24, 0.27]), look_at
+    """A three-quarter view of the whole mechanism, a little above it: (position, look_at)."""
+    look_at = np.array([0.5 * g.end_x + 0.07, g.e * 0.4, g.duct_z * 0.45])
+    return look_at + np.array([-0.06, -0.25, 0.23]), look_at
 
 
 @dataclass
@@ -171,13 +171,13 @@ class ClientScene:
             b_play = gui.add_button("Play")
             b_pause = gui.add_button("Pause")
             b_restart = gui.add_button("Restart")
-        with gui.add_folder("View"):
+        with gui.add_folder("View", expand_by_default=False):
             c_duct = gui.add_checkbox("Duct and plate", initial_value=True)
             c_schem = gui.add_checkbox("Schematic", initial_value=True)
             c_labels = gui.add_checkbox("Labels", initial_value=True)
             s_arrow = gui.add_slider("Load arrow mm/N", min=0.0, max=3.0, step=0.1, initial_value=1.0)
             b_cam = gui.add_button("Reset camera")
-        with gui.add_folder("Readout"):
+        with gui.add_folder("Readout", expand_by_default=False):
             self.gui_readout = gui.add_markdown("waiting for a run")
 
         b_play.on_click(lambda _: s.command("play"))
@@ -215,12 +215,18 @@ class ClientScene:
         g = self.geom
         p = g.params
         sc.set_up_direction("+z")
-        with contextlib.suppress(Exception):
-            sc.remove_by_name("/apu")  # a rebuild after new geometry
+        # New geometry: drop the old nodes and build under a fresh root, so that no update can
+        # reach a node of the old build.
+        for h in getattr(self, "_roots", []):
+            with contextlib.suppress(Exception):
+                h.remove()
+        self._gen = getattr(self, "_gen", 0) + 1
+        r = f"/apu{self._gen}"
+        self._roots = [sc.add_frame(r, show_axes=False)]
         steel, dark = (170, 175, 185), (70, 75, 85)
         # duct and plate
         self.duct = sc.add_cylinder(
-            "/apu/duct",
+            f"{r}/duct",
             radius=DUCT_R,
             height=0.26,
             color=(120, 170, 230),
@@ -230,9 +236,9 @@ class ClientScene:
             position=(0.0, 0.0, g.duct_z),
             cast_shadow=False,
         )
-        self.plate = sc.add_frame("/apu/plate", show_axes=False, position=(0.0, 0.0, g.duct_z))
+        self.plate = sc.add_frame(f"{r}/plate", show_axes=False, position=(0.0, 0.0, g.duct_z))
         sc.add_cylinder(
-            "/apu/plate/disc",
+            f"{r}/plate/disc",
             radius=DUCT_R * 0.97,
             height=0.003,
             color=(200, 120, 40),
@@ -240,29 +246,29 @@ class ClientScene:
         )
         top = 0.012
         sc.add_cylinder(
-            "/apu/shaft",
+            f"{r}/shaft",
             radius=0.004,
             height=top - (g.duct_z - DUCT_R),
             color=dark,
             position=(0.0, 0.0, 0.5 * (top + g.duct_z - DUCT_R)),
         )
         # crank O-B: a frame turning about the shaft by theta + b0
-        self.crank = sc.add_frame("/apu/crank", show_axes=False, wxyz=quat_about_z(p.b0))
+        self.crank = sc.add_frame(f"{r}/crank", show_axes=False, wxyz=quat_about_z(p.b0))
         sc.add_box(
-            "/apu/crank/arm",
+            f"{r}/crank/arm",
             dimensions=(p.l2, 0.008, 0.006),
             color=(60, 120, 200),
             position=(p.l2 / 2, 0.0, 0.0),
         )
-        self.j_o = sc.add_icosphere("/apu/joint_O", radius=0.006, color=dark)
-        self.j_b = sc.add_icosphere("/apu/joint_B", radius=0.0055, color=(230, 230, 230))
-        self.j_c = sc.add_icosphere("/apu/joint_C", radius=0.0055, color=(230, 230, 230))
-        self.rod = sc.add_cylinder("/apu/rod_l1", radius=0.0035, height=p.l1, color=(60, 160, 90))
+        self.j_o = sc.add_icosphere(f"{r}/joint_O", radius=0.006, color=dark)
+        self.j_b = sc.add_icosphere(f"{r}/joint_B", radius=0.0055, color=(230, 230, 230))
+        self.j_c = sc.add_icosphere(f"{r}/joint_C", radius=0.0055, color=(230, 230, 230))
+        self.rod = sc.add_cylinder(f"{r}/rod_l1", radius=0.0035, height=p.l1, color=(60, 160, 90))
         # actuator: tube, piston, piston rod, chamber (coloured by p2), spring
         tube_len = g.end_x - g.head_x
         ax = quat_z_to(np.array([1, 0, 0]))
         self.tube = sc.add_cylinder(
-            "/apu/actuator/tube",
+            f"{r}/actuator/tube",
             radius=g.bore_r + 0.003,
             height=tube_len,
             color=(200, 205, 215),
@@ -273,7 +279,7 @@ class ClientScene:
             cast_shadow=False,
         )
         sc.add_cylinder(
-            "/apu/actuator/end_cap",
+            f"{r}/actuator/end_cap",
             radius=g.bore_r + 0.003,
             height=0.004,
             color=dark,
@@ -281,7 +287,7 @@ class ClientScene:
             position=(g.end_x + 0.002, g.e, 0.0),
         )
         sc.add_cylinder(
-            "/apu/actuator/head",
+            f"{r}/actuator/head",
             radius=g.bore_r + 0.003,
             height=0.004,
             color=dark,
@@ -290,13 +296,13 @@ class ClientScene:
             opacity=0.6,
         )
         self.piston = sc.add_cylinder(
-            "/apu/actuator/piston", radius=g.bore_r * 0.98, height=g.piston_t, color=steel, wxyz=ax
+            f"{r}/actuator/piston", radius=g.bore_r * 0.98, height=g.piston_t, color=steel, wxyz=ax
         )
         self.prod = sc.add_cylinder(
-            "/apu/actuator/piston_rod", radius=0.005, height=g.rod_len, color=steel, wxyz=ax
+            f"{r}/actuator/piston_rod", radius=0.005, height=g.rod_len, color=steel, wxyz=ax
         )
         self.chamber = sc.add_cylinder(
-            "/apu/actuator/chamber",
+            f"{r}/actuator/chamber",
             radius=g.bore_r * 0.96,
             height=0.01,
             color=pressure_colour(0.0, 1.0),
@@ -305,7 +311,7 @@ class ClientScene:
             cast_shadow=False,
         )
         self.spring = sc.add_line_segments(
-            "/apu/actuator/spring",
+            f"{r}/actuator/spring",
             points=self._spring_points(0.05),
             colors=(90, 90, 90),
             thickness=2.0,
@@ -313,7 +319,7 @@ class ClientScene:
         )
         # load arrow on the piston pin, along the stroke axis (F > 0 pushes towards closing)
         self.arrow = sc.add_arrows(
-            "/apu/load",
+            f"{r}/load",
             points=np.zeros((1, 2, 3)) + 1e-6,
             colors=(220, 30, 30),
             shaft_radius=0.0025,
@@ -321,27 +327,30 @@ class ClientScene:
             head_length=0.012,
         )
         # schematic beside the cylinder's closed end
-        self._build_schematic()
+        self._build_schematic(r)
         # labels
         self.l_theta = sc.add_label(
-            "/apu/labels/theta", "theta", position=(0.0, -DUCT_R, g.duct_z + DUCT_R), anchor="bottom-right"
+            f"{r}/labels/theta", "theta", position=(0.0, -DUCT_R, g.duct_z + DUCT_R), anchor="bottom-right"
         )
         self.l_p2 = sc.add_label(
-            "/apu/labels/p2", "p2", position=(g.end_x, g.e, g.bore_r + 0.01), anchor="bottom-center"
+            f"{r}/labels/p2",
+            "p2",
+            position=(g.end_x - 0.01, g.e - g.bore_r, -g.bore_r - 0.004),
+            anchor="top-center",
         )
         self.l_y = sc.add_label(
-            "/apu/labels/y", "y", position=(g.head_x, g.e - g.bore_r, g.bore_r), anchor="bottom-center"
+            f"{r}/labels/y", "y", position=(g.head_x, g.e - g.bore_r, g.bore_r), anchor="bottom-center"
         )
-        self.l_t = sc.add_label("/apu/labels/t", "t", position=(0.0, 0.0, 0.05), anchor="bottom-left")
+        self.l_t = sc.add_label(f"{r}/labels/t", "t", position=(-DUCT_R, 0.0, 0.045), anchor="bottom-left")
         sc.add_label(
-            "/apu/labels/scale",
+            f"{r}/labels/scale",
             "drawn to scale (duct bore 100 mm assumed);\norifice, nozzle and gap: schematic, magnified",
             position=(g.head_x, g.e - g.bore_r - 0.02, g.duct_z - DUCT_R),
             anchor="top-left",
             font_screen_scale=0.7,
         )
         sc.add_grid(
-            "/apu/grid",
+            f"{r}/grid",
             width=0.4,
             height=0.26,
             cell_size=0.02,
@@ -350,7 +359,7 @@ class ClientScene:
             plane="xy",
         )
 
-    def _build_schematic(self) -> None:
+    def _build_schematic(self, r: str) -> None:
         sc = self.client.scene
         g = self.geom
         p = g.params
@@ -372,14 +381,14 @@ class ClientScene:
         )
         self.sch_nodes.append(
             sc.add_line_segments(
-                "/apu/schematic/pipes", points=segs, colors=pipe, thickness=3.0, thickness_units="screen"
+                f"{r}/schematic/pipes", points=segs, colors=pipe, thickness=3.0, thickness_units="screen"
             )
         )
         d1v = max(p.d1 * mag, 0.002)
         for side in (-1, 1):
             self.sch_nodes.append(
                 sc.add_box(
-                    f"/apu/schematic/orifice{side}",
+                    f"{r}/schematic/orifice{side}",
                     dimensions=(0.008, 0.006, 0.006),
                     color=(60, 60, 70),
                     position=(xs + side * (d1v / 2 + 0.004), ye + 0.0675, z),
@@ -387,7 +396,7 @@ class ClientScene:
             )
         self.sch_nodes.append(
             sc.add_label(
-                "/apu/schematic/l_orifice",
+                f"{r}/schematic/l_orifice",
                 f"fixed orifice d1 = {p.d1 * 1e3:.2f} mm",
                 position=(xs + 0.012, ye + 0.0675, z),
                 anchor="center-left",
@@ -396,7 +405,7 @@ class ClientScene:
         )
         self.sch_nodes.append(
             sc.add_label(
-                "/apu/schematic/l_supply",
+                f"{r}/schematic/l_supply",
                 f"supply p1 = {p.p1 / 1e3:.1f} kPa abs",
                 position=(xs, ye + 0.112, z),
                 anchor="bottom-center",
@@ -408,7 +417,7 @@ class ClientScene:
         self.nozzle_tip = nozzle_x + 0.012
         self.sch_nodes.append(
             sc.add_cylinder(
-                "/apu/schematic/nozzle",
+                f"{r}/schematic/nozzle",
                 radius=d2v / 2 * 0.7 + 0.002,
                 height=0.012,
                 color=(60, 60, 70),
@@ -417,7 +426,7 @@ class ClientScene:
             )
         )
         self.baffle = sc.add_box(
-            "/apu/schematic/baffle",
+            f"{r}/schematic/baffle",
             dimensions=(0.004, d2v + 0.02, 0.012),
             color=(200, 120, 40),
             position=(self.nozzle_tip + 0.01, ye, z),
@@ -425,7 +434,7 @@ class ClientScene:
         self.sch_nodes.append(self.baffle)
         self.sch_nodes.append(
             sc.add_label(
-                "/apu/schematic/l_nozzle",
+                f"{r}/schematic/l_nozzle",
                 f"nozzle d2 = {p.d2 * 1e3:.2f} mm, baffle (gap x100)",
                 position=(nozzle_x, ye - d2v / 2 - 0.012, z),
                 anchor="top-left",
@@ -433,7 +442,7 @@ class ClientScene:
             )
         )
         self.l_gap = sc.add_label(
-            "/apu/schematic/l_gap",
+            f"{r}/schematic/l_gap",
             "gap",
             position=(self.nozzle_tip + 0.02, ye + 0.02, z),
             anchor="bottom-left",

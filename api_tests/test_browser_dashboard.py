@@ -1,0 +1,286 @@
+"""The dashboard in headless Chromium (Debian's /usr/bin/chromium, driven by Playwright).
+
+One uvicorn process serves ``create_app`` on a free loopback port with a temporary data directory;
+one page goes through the checks in order (page, scene, run, re-run, compare, bad value, demo), so
+the scene's one-time shader compile is paid once. Nothing waits on a clock: every wait is for a
+state of the page, with a generous ceiling.
+
+Skips where chromium or Playwright is missing, and fails instead under ``CI=true``.
+Screenshots: ``docs/screenshot.png`` (the dashboard mid-animation, for the README) and the other
+steps under ``test-artifacts/browser/``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+ROOT = Path(__file__).resolve().parent.parent
+CHROMIUM = Path("/usr/bin/chromium")
+ARTIFACTS = ROOT / "test-artifacts" / "browser"
+SCREENSHOT = ROOT / "docs" / "screenshot.png"
+CHROME_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+IN_CI = os.environ.get("CI", "").lower() == "true"
+
+
+def _unavailable(why: str) -> None:
+    if IN_CI:
+        pytest.fail(f"browser tests cannot run under CI=true: {why}")
+    pytest.skip(f"browser tests skipped: {why}")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def base_url(tmp_path_factory: pytest.TempPathFactory):
+    """uvicorn serving create_app on 127.0.0.1, viser on a free loopback port, a temp data dir."""
+    if not CHROMIUM.exists():
+        _unavailable(f"{CHROMIUM} is missing (apt-get install -y chromium)")
+    port = _free_port()
+    data = tmp_path_factory.mktemp("data")
+    env = {
+        **os.environ,
+        "APU_SERVO_DATA_DIR": str(data),
+        "APU_SERVO_VISER_PORT": str(_free_port()),
+        "APU_SERVO_VISER": "true",
+        "PYTHONPATH": str(ROOT),
+    }
+    log = open(data / "server.log", "w")  # noqa: SIM115 (kept open for the process's life)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "uvicorn",
+            "server.app:create_app",
+            "--factory",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--log-level",
+            "warning",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with urllib.request.urlopen(url + "/api/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                log.flush()
+                pytest.fail("the server did not start:\n" + (data / "server.log").read_text()[-3000:])
+            time.sleep(0.2)
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def page(base_url: str):
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _unavailable("the playwright package is not installed (pip install playwright)")
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
+        ctx = browser.new_context(viewport={"width": 1600, "height": 950})
+        pg = ctx.new_page()
+        errors: list[str] = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.errors = errors  # type: ignore[attr-defined]
+        pg.set_default_timeout(60_000)
+        pg.goto(base_url + "/")
+        yield pg
+        ctx.close()
+        browser.close()
+
+
+def _shot(page, name: str) -> Path:
+    path = ARTIFACTS / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path
+
+
+def _scene_pixels(page):
+    """The scene iframe's pixels as an (h, w, 3) array."""
+    import numpy as np
+    from PIL import Image
+
+    png = page.locator("#scene").screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _scene_drawn(px) -> bool:
+    """The plate's orange or the crank's blue shows: the scene drew the mechanism."""
+    import numpy as np
+
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    orange = (r > 150) & (g > 70) & (g < 160) & (b < 90)
+    return int(np.count_nonzero(orange)) > 200
+
+
+def _run_count(page) -> int:
+    return page.evaluate("S.runCount")
+
+
+def _wait_run(page, n: int) -> None:
+    page.wait_for_function(f"S.runCount >= {n} && !S.busy")
+
+
+def test_page_loads(page):
+    page.wait_for_selector("body[data-ready='1']")
+    assert "apu-servo" in page.title()
+    # the parameter panel comes from GET /api/params, with display units and ranges
+    assert page.locator("#p-d1").input_value() == "1"
+    assert "mm" in page.locator(".prow[data-name='d1'] .punit").inner_text()
+    assert "allowed" in page.locator(".prow[data-name='d1'] .pdesc").inner_text()
+    assert page.locator("#preset option").count() >= 2
+    assert not page.errors, page.errors  # type: ignore[attr-defined]
+
+
+def test_scene_connects_and_draws(page):
+    frame = page.frame_locator("#scene")
+    frame.locator("text=Connected").first.wait_for(timeout=60_000)
+    # viser's notice about software WebGL (headless chromium) would cover the screenshot
+    notice = frame.locator("text=Software WebGL rendering detected")
+    if notice.count():
+        with contextlib.suppress(Exception):
+            notice.locator(
+                "xpath=ancestor::div[contains(@class,'mantine-Notification-root')]//button"
+            ).first.click(timeout=3000)
+    page.wait_for_function("document.querySelector('#scene-status').textContent.includes('connected')")
+    _wait_run(page, 1)
+    deadline = time.monotonic() + 60
+    while not _scene_drawn(_scene_pixels(page)):
+        assert time.monotonic() < deadline, "the scene never drew the mechanism"
+        time.sleep(0.5)
+    # slow playback from the start: the plate is opening, so the picture must change
+    page.select_option("#speed", "0.1")
+    page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
+    page.wait_for_function("S.t > 0.04")
+    a = _scene_pixels(page)
+    # the README's screenshot: the dashboard mid-animation, the plate on its way open
+    page.wait_for_function("S.t > 0.16")
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT))
+    page.wait_for_function("S.t > 0.25")
+    b = _scene_pixels(page)
+    import numpy as np
+
+    changed = np.count_nonzero(np.abs(a - b).sum(axis=-1) > 40)
+    assert changed > 2000, f"only {changed} pixels changed while the run played"
+    _shot(page, "1-scene-playing")
+
+
+def test_run_fills_plots(page):
+    _wait_run(page, 1)
+    lengths = page.evaluate("S.plots.map(p => [p.key, p.u.data[1].filter(v => v !== null).length])")
+    assert [k for k, _ in lengths] == ["p2", "y", "v", "theta", "current"]
+    assert all(n > 100 for _, n in lengths), lengths
+    # p2 in kPa gauge rises from 0 to about 62 (the holding pressure of 80 deg)
+    p2_end = page.evaluate("S.plots[0].u.data[1].at(-1)")
+    assert 50 < p2_end < 75
+    assert "#1" in page.locator("#legend").inner_text()
+    assert page.locator("#metrics tbody tr").count() == 1
+    # the time cursor follows the clock
+    page.evaluate("setPlaying(false); setTime(1.5)")
+    left = page.evaluate("parseFloat(S.plots[0].cur.style.left)")
+    assert left > 10
+
+
+def test_parameter_change_reruns(page):
+    n = _run_count(page)
+    before = page.locator("#metrics tbody tr").first.inner_text()
+    page.fill("#p-d1", "0.75")
+    page.press("#p-d1", "Tab")  # change event: auto-run
+    _wait_run(page, n + 1)
+    assert "d1=0.75 mm" in page.locator("#legend").inner_text()
+    after = page.locator("#metrics tbody tr").first.inner_text()
+    assert after != before
+    assert "p.d1=0.75" in page.url  # the shareable URL carries the change
+    _shot(page, "2-rerun")
+
+
+def test_compare_overlay_shows_two_traces(page):
+    n = _run_count(page)
+    page.click("#keep")
+    page.fill("#p-d1", "0.5")
+    page.press("#p-d1", "Tab")
+    _wait_run(page, n + 1)
+    legend = page.locator("#legend > span")
+    assert legend.count() == 2
+    traces = page.evaluate("S.plots[0].u.series.length - 1")
+    assert traces == 2
+    colours = page.evaluate("S.plots[0].u.series.slice(1).map(s => s._stroke || s.stroke)")
+    assert len(set(map(str, colours))) == 2
+    assert page.locator("#metrics tbody tr").count() == 2
+    _shot(page, "3-compare")
+    page.click("#clear-compare")
+
+
+def test_bad_value_shows_error(page):
+    n = _run_count(page)
+    page.fill("#p-d1", "50")
+    page.press("#p-d1", "Tab")
+    msg = page.locator("#message.error")
+    msg.wait_for()
+    text = msg.inner_text()
+    assert "d1" in text and "allowed range" in text, text
+    assert "bad" in (page.locator("#p-d1").get_attribute("class") or "")
+    assert _run_count(page) == n  # nothing ran
+    _shot(page, "4-bad-value")
+    page.click("#reset")
+
+
+def test_demo_advances(page):
+    n = _run_count(page)
+    page.click("#demo-start")
+    page.wait_for_selector("#demo[data-done='1']")
+    assert page.locator("#demo-step").inner_text() == "step 1 / 4"
+    assert "80 deg" in page.locator("#demo-title").inner_text()
+    page.click("#demo-next")
+    page.wait_for_selector("#demo[data-done='2']")
+    assert page.locator("#demo-step").inner_text() == "step 2 / 4"
+    assert "orifice" in page.locator("#demo-caption").inner_text()
+    assert _run_count(page) >= n + 2
+    # the first step's run is kept for comparison with the smaller orifice
+    assert page.locator("#metrics tbody tr").count() == 2
+    _shot(page, "5-demo")
+    assert not page.errors, page.errors  # type: ignore[attr-defined]
