@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import logging
 import multiprocessing
+import os
 import sqlite3
 import threading
 import time
@@ -212,6 +213,17 @@ class JobStore:
             return {s: n for s, n in db.execute("SELECT state, COUNT(*) FROM jobs GROUP BY state")}
 
 
+def _watch_parent(parent: int) -> None:
+    """Worker initialiser: exit when the server is gone (even after a kill -9 of the server)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 class _LocalPool:
     """A process pool that is rebuilt when a worker dies."""
 
@@ -221,21 +233,32 @@ class _LocalPool:
 
     def get(self) -> ProcessPoolExecutor:
         if self.pool is None:
-            self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+            self.pool = ProcessPoolExecutor(
+                self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_watch_parent,
+                initargs=(os.getpid(),),
+            )
         return self.pool
 
     def submit(self, task: Any) -> Future[Any]:
         return self.get().submit(run_case, task)
 
     def broken(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=False, cancel_futures=True)
-        self.pool = None
+        self.close()
 
     def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=False, cancel_futures=True)
-            self.pool = None
+        """Stop now: a case in progress is dropped (it has no row, so it runs again on resume)."""
+        if self.pool is None:
+            return
+        procs = list(getattr(self.pool, "_processes", {}).values())  # no public handle on them
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(5)
+        self.pool = None
 
     @property
     def slots(self) -> int:
