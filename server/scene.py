@@ -124,8 +124,8 @@ class Geometry:
 
 def camera_for(g: Geometry) -> tuple[np.ndarray, np.ndarray]:
     """A three-quarter view of the whole mechanism, a little above it: (position, look_at)."""
-    look_at = np.array([0.5 * g.end_x + 0.07, g.e * 0.4, g.duct_z * 0.45])
-    return look_at + np.array([-0.06, -0.25, 0.23]), look_at
+    look_at = np.array([0.5 * g.end_x + 0.085, g.e * 0.4, g.duct_z * 0.4])
+    return look_at + np.array([-0.05, -0.185, 0.175]), look_at
 
 
 @dataclass
@@ -167,7 +167,7 @@ class ClientScene:
     def _build_gui(self) -> None:
         gui = self.client.gui
         s = self.session
-        with gui.add_folder("Playback"):
+        with gui.add_folder("Playback", expand_by_default=False):
             b_play = gui.add_button("Play")
             b_pause = gui.add_button("Pause")
             b_restart = gui.add_button("Restart")
@@ -341,7 +341,7 @@ class ClientScene:
         self.l_y = sc.add_label(
             f"{r}/labels/y", "y", position=(g.head_x, g.e - g.bore_r, g.bore_r), anchor="bottom-center"
         )
-        self.l_t = sc.add_label(f"{r}/labels/t", "t", position=(-DUCT_R, 0.0, 0.045), anchor="bottom-left")
+        self.l_t = sc.add_label(f"{r}/labels/t", "t", position=(0.02, 0.0, 0.045), anchor="bottom-left")
         sc.add_label(
             f"{r}/labels/scale",
             "drawn to scale (duct bore 100 mm assumed);\norifice, nozzle and gap: schematic, magnified",
@@ -360,23 +360,30 @@ class ClientScene:
         )
 
     def _build_schematic(self, r: str) -> None:
+        """Supply -> fixed orifice -> junction -> chamber port, and junction -> nozzle -> baffle.
+
+        Drawn on the far side of the cylinder (+y) so that it shows above the cylinder from the
+        default camera; diameters x10, the gap x100.
+        """
         sc = self.client.scene
         g = self.geom
         p = g.params
-        x0 = g.end_x + 0.004  # the chamber's port
-        ye = g.e
         z = 0.0
-        mag = 10.0  # orifice and nozzle diameters drawn x10
+        mag = 10.0
         pipe = (110, 110, 120)
-        # supply -> fixed orifice -> chamber port; chamber port -> nozzle -> baffle -> ambient
+        dark = (60, 60, 70)
+        port = np.array([g.end_x + 0.004, g.e, z])
+        jx, jy = g.end_x + 0.012, g.e + g.bore_r + 0.03  # the junction
+        ox = jx - 0.035  # the fixed orifice, on the supply branch (towards -x)
+        sx = jx - 0.075  # the supply
         self.sch_nodes = []
-        xs = x0 + 0.04
         segs = np.array(
             [
-                [[x0, ye, z], [xs, ye, z]],  # port to the junction
-                [[xs, ye, z], [xs, ye + 0.06, z]],  # up to the fixed orifice
-                [[xs, ye + 0.075, z], [xs, ye + 0.11, z]],  # orifice to the supply
-                [[xs, ye, z], [xs + 0.05, ye, z]],  # junction to the nozzle
+                [port, [jx, g.e, z]],
+                [[jx, g.e, z], [jx, jy, z]],  # up to the junction
+                [[jx, jy, z], [ox + 0.008, jy, z]],  # junction to the orifice
+                [[ox - 0.008, jy, z], [sx, jy, z]],  # orifice to the supply
+                [[jx, jy, z], [jx, jy + 0.018, z]],  # junction to the nozzle
             ]
         )
         self.sch_nodes.append(
@@ -389,64 +396,63 @@ class ClientScene:
             self.sch_nodes.append(
                 sc.add_box(
                     f"{r}/schematic/orifice{side}",
-                    dimensions=(0.008, 0.006, 0.006),
-                    color=(60, 60, 70),
-                    position=(xs + side * (d1v / 2 + 0.004), ye + 0.0675, z),
+                    dimensions=(0.004, 0.007, 0.007),
+                    color=dark,
+                    position=(ox, jy + side * (d1v / 2 + 0.0035), z),
                 )
             )
         self.sch_nodes.append(
             sc.add_label(
                 f"{r}/schematic/l_orifice",
                 f"fixed orifice d1 = {p.d1 * 1e3:.2f} mm",
-                position=(xs + 0.012, ye + 0.0675, z),
-                anchor="center-left",
-                font_screen_scale=0.75,
+                position=(ox, jy - 0.008, z),
+                anchor="top-center",
+                font_screen_scale=0.7,
             )
         )
         self.sch_nodes.append(
             sc.add_label(
                 f"{r}/schematic/l_supply",
                 f"supply p1 = {p.p1 / 1e3:.1f} kPa abs",
-                position=(xs, ye + 0.112, z),
-                anchor="bottom-center",
-                font_screen_scale=0.75,
+                position=(sx, jy, z),
+                anchor="center-right",
+                font_screen_scale=0.7,
             )
         )
         d2v = max(p.d2 * mag, 0.004)
-        nozzle_x = xs + 0.05
-        self.nozzle_tip = nozzle_x + 0.012
+        self.nozzle_tip = jy + 0.03
         self.sch_nodes.append(
             sc.add_cylinder(
                 f"{r}/schematic/nozzle",
-                radius=d2v / 2 * 0.7 + 0.002,
+                radius=d2v / 2 * 0.6 + 0.002,
                 height=0.012,
-                color=(60, 60, 70),
-                wxyz=quat_z_to(np.array([1, 0, 0])),
-                position=(nozzle_x + 0.006, ye, z),
+                color=dark,
+                wxyz=quat_z_to(np.array([0, 1, 0])),
+                position=(jx, self.nozzle_tip - 0.006, z),
             )
         )
         self.baffle = sc.add_box(
             f"{r}/schematic/baffle",
-            dimensions=(0.004, d2v + 0.02, 0.012),
+            dimensions=(d2v + 0.02, 0.004, 0.012),
             color=(200, 120, 40),
-            position=(self.nozzle_tip + 0.01, ye, z),
+            position=(jx, self.nozzle_tip + 0.01, z),
         )
         self.sch_nodes.append(self.baffle)
         self.sch_nodes.append(
             sc.add_label(
                 f"{r}/schematic/l_nozzle",
-                f"nozzle d2 = {p.d2 * 1e3:.2f} mm, baffle (gap x100)",
-                position=(nozzle_x, ye - d2v / 2 - 0.012, z),
-                anchor="top-left",
-                font_screen_scale=0.75,
+                f"nozzle d2 = {p.d2 * 1e3:.2f} mm and baffle",
+                position=(jx - d2v / 2 - 0.012, self.nozzle_tip - 0.004, z),
+                anchor="center-right",
+                font_screen_scale=0.7,
             )
         )
         self.l_gap = sc.add_label(
             f"{r}/schematic/l_gap",
             "gap",
-            position=(self.nozzle_tip + 0.02, ye + 0.02, z),
-            anchor="bottom-left",
-            font_screen_scale=0.75,
+            position=(jx - d2v / 2 - 0.012, self.nozzle_tip + 0.012, z),
+            anchor="center-right",
+            font_screen_scale=0.7,
         )
         self.sch_nodes.append(self.l_gap)
 
@@ -496,7 +502,7 @@ class ClientScene:
             )
             self.arrow.visible = abs(f.F * k) > 2e-3
             gap_drawn = min(max(f.gap, 0.0) * 100.0, 0.04)
-            self.baffle.position = (self.nozzle_tip + 0.002 + gap_drawn, g.e, 0.0)
+            self.baffle.position = (g.end_x + 0.012, self.nozzle_tip + 0.002 + gap_drawn, 0.0)
             for n in (self.duct, self.plate):
                 n.visible = view.duct
             for n in self.sch_nodes:
@@ -508,7 +514,7 @@ class ClientScene:
             self.l_y.text = f"y = {f.y * 1e3:.1f} mm"
             sp = "" if f.setpoint is None else f", setpoint {math.degrees(f.setpoint):.0f} deg"
             self.l_t.text = f"t = {f.t:.2f} s, i = {f.current * 1e3:.1f} mA, F = {f.F:.1f} N{sp}"
-            self.l_gap.text = f"gap {f.gap * 1e3:.4f} mm"
+            self.l_gap.text = f"gap {f.gap * 1e3:.4f} mm (drawn x100)"
             self.gui_readout.content = (
                 f"**t** {f.t:.3f} s  \n**theta** {math.degrees(f.theta):.2f} deg  \n"
                 f"**p2** {gauge / 1e3:.2f} kPa gauge  \n**y** {f.y * 1e3:.2f} mm  \n"
