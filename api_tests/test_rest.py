@@ -203,3 +203,12 @@ def test_openapi_and_docs(http: httpx.Client) -> None:
     assert http.get("/docs").status_code == 200
     spec = http.get("/openapi.json").json()
     assert "/api/simulate" in spec["paths"] and "/api/jobs/{job_id}/results" in spec["paths"]
+
+
+def test_cors_off_by_default_and_configurable(tmp_path) -> None:
+    origin = {"Origin": "http://dash.example"}
+    with TestClient(create_app(make_settings(tmp_path))) as c:
+        assert "access-control-allow-origin" not in c.get("/api/health", headers=origin).headers
+    with TestClient(create_app(make_settings(tmp_path, cors_origins=["http://dash.example"]))) as c:
+        r = c.get("/api/health", headers=origin)
+        assert r.headers["access-control-allow-origin"] == "http://dash.example"

@@ -99,7 +99,8 @@ def test_streams_per_client_limit(tight_server: ThreadServer) -> None:
     with httpx.Client(base_url=tight_server.url, timeout=60) as c:
         with c.stream("POST", "/api/simulate/stream", json=slow) as first:
             assert first.status_code == 200
-            next(first.iter_lines())  # the stream is open and holds its slot
+            lines = first.iter_lines()  # kept: dropping the iterator would close the response
+            assert next(lines) == "event: sample"  # the stream is open and holds its slot
             second = c.post("/api/simulate/stream", json=REQ)
             assert second.status_code == 429
             assert second.json()["detail"][0]["type"] == "overloaded"
@@ -110,3 +111,23 @@ def test_streams_per_client_limit(tight_server: ThreadServer) -> None:
                 break
             time.sleep(0.05)
         assert r.status_code == 200 and "event: end" in r.text
+
+
+def test_concurrent_run_limit_answers_503(tmp_path) -> None:
+    from server.app import create_app
+
+    from .conftest import make_settings
+
+    app = create_app(make_settings(tmp_path, max_concurrent_runs=1))
+    with (
+        ThreadServer(app) as srv,
+        httpx.Client(base_url=srv.url, timeout=60) as c,
+        c.stream("POST", "/api/simulate/stream", json={**REQ, "pace": 0.5}) as first,
+    ):
+        assert first.status_code == 200
+        lines = first.iter_lines()  # kept: dropping the iterator would close the response
+        assert next(lines) == "event: sample"  # the paced stream is open and holds the one run slot
+        r = c.post("/api/simulate", json=REQ)
+        assert r.status_code == 503 and r.headers["retry-after"] == "1"
+        assert r.json()["detail"][0]["type"] == "overloaded"
+        assert c.get("/api/health").status_code == 200  # health does not need a slot

@@ -41,7 +41,7 @@ def linearize_route(req: LinearizeRequest, limiter: LimiterDep) -> Any:
     if not (math.isfinite(theta) and 0.0 < theta < p.theta_max):
         fail(
             ["body", "theta"],
-            f"theta = {np.rad2deg(theta) if math.isfinite(theta) else theta:g} deg is outside the "
+            f"theta = {math.degrees(theta):g} deg is outside the "
             f"allowed range 0 .. {np.rad2deg(p.theta_max):g} deg (exclusive: the piston must be free)",
             req.theta,
         )
