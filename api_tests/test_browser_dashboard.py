@@ -125,11 +125,24 @@ def page(base_url: str):
         errors: list[str] = []
         pg.on("pageerror", lambda e: errors.append(str(e)))
         pg.errors = errors  # type: ignore[attr-defined]
+        # the page must work offline: every request it makes stays on this server
+        foreign: list[str] = []
+        ctx.on("request", lambda r: foreign.append(r.url) if _foreign(r.url, base_url) else None)
+        pg.foreign = foreign  # type: ignore[attr-defined]
         pg.set_default_timeout(60_000)
         pg.goto(base_url + "/")
         yield pg
         ctx.close()
         browser.close()
+
+
+def _foreign(url: str, base_url: str) -> bool:
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    if parts.scheme in ("data", "blob", "about", "chrome", "chrome-extension"):
+        return False
+    return parts.netloc != urlsplit(base_url).netloc
 
 
 def _shot(page, name: str) -> Path:
@@ -283,4 +296,64 @@ def test_demo_advances(page):
     # the first step's run is kept for comparison with the smaller orifice
     assert page.locator("#metrics tbody tr").count() == 2
     _shot(page, "5-demo")
+    assert not page.errors, page.errors  # type: ignore[attr-defined]
+
+
+def test_live_mode_plate_follows_the_slider(page):
+    page.click("button[data-tab='tab-live']")
+    page.click("#live-toggle")
+    page.wait_for_function("S.live && S.liveBuf && S.liveBuf.t.length > 5")
+    page.evaluate(
+        "const s = document.querySelector('#live-slider'); s.value = '80';s.dispatchEvent(new Event('input'))"
+    )
+    page.wait_for_function("S.liveBuf.theta.length && S.liveBuf.theta.at(-1) > 75", timeout=60_000)
+    _shot(page, "6-live")
+    page.click("#live-toggle")
+    page.wait_for_function("S.live === null")
+    page.click("button[data-tab='tab-params']")
+
+
+def test_two_pages_have_their_own_scenes(page, base_url):
+    other = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        p2 = other.new_page()
+        p2.set_default_timeout(60_000)
+        # a shared link carries the parameters: the second page opens with them and runs them
+        p2.goto(base_url + "/?preset=paper&kind=angle_step&target=70&t_end=2&p.d1=0.75")
+        p2.wait_for_function("S.sceneClients >= 1 && S.runCount >= 1 && !S.busy")
+        assert p2.locator("#p-d1").input_value() == "0.75"
+        assert "angle_step 70 deg, d1=0.75 mm" in p2.locator("#legend").inner_text()
+        page.wait_for_function("S.sceneClients >= 1")
+        assert p2.evaluate("S.sid") != page.evaluate("S.sid")
+        # each session counts only its own viser client: the scenes are not shared
+        assert p2.evaluate("S.sceneClients") == 1
+        assert page.evaluate("S.sceneClients") == 1
+    finally:
+        other.close()
+
+
+def test_studies_one_click(page):
+    page.click("button[data-tab='tab-studies']")
+    for study, title in [
+        ("actuator", "holds each opening"),
+        ("n_family", "throttling ratios"),
+        ("sweep_d1", "sweep of d1"),
+    ]:
+        page.evaluate("say('')")
+        page.click(f"button[data-study='{study}']")
+        page.wait_for_function(
+            "document.querySelector('#message').textContent.startsWith('Study done') ||"
+            " document.querySelector('#message').classList.contains('error')"
+        )
+        assert "Study done" in page.inner_text("#message"), page.inner_text("#message")
+        assert title in page.inner_text("#study-title")
+        assert page.evaluate("studyPlot.series.length") >= 2
+    assert page.evaluate("studyPlot.series.length") == 6  # five cases of d1 and the x axis
+    assert "settling time" in page.inner_text("#study-caption")
+    _shot(page, "7-study")
+    page.click("button[data-tab='tab-params']")
+
+
+def test_page_stayed_offline(page):
+    assert not page.foreign, page.foreign  # type: ignore[attr-defined]
     assert not page.errors, page.errors  # type: ignore[attr-defined]

@@ -534,6 +534,7 @@ function showStudy(title, xLabel, yLabel, x, ys, labels, caption) {
   if (studyPlot) studyPlot.destroy();
   const series = [{ label: xLabel }, ...ys.map((_, i) => ({ label: labels[i], stroke: COLORS[i % COLORS.length], width: 2 }))];
   const w = Math.max(360, $("#study-card").clientWidth - 24);
+  $("#study-card").scrollIntoView({ block: "nearest" });
   studyPlot = new uPlot({ width: w, height: 260, scales: { x: { time: false } }, series,
     axes: [{ label: xLabel }, { label: yLabel, size: 56 }], legend: { show: true } }, [x, ...ys], $("#study-plot"));
 }
@@ -576,16 +577,25 @@ async function runStudy(kind) {
     } else {
       for (const T of [30, 80, 130, 180, 230]) { cases.push({ T2: `${T} degC` }); labels.push(`T2 = ${T} degC`); }
     }
-    const results = [];
+    const results = [], failures = [];
     for (let i = 0; i < cases.length; i++) {
       prog.textContent = `case ${i + 1} of ${cases.length}: ${labels[i]} ...`;
-      results.push(await api("/api/simulate", { preset: base.preset, params: { ...base.params, ...cases[i] },
-        scenario: { kind: "feedforward_step", target: "80 deg", t_end: 3 }, output: { n_points: 301, series: ["p2", "theta"] } }));
+      try {
+        results.push(await api("/api/simulate", { preset: base.preset, params: { ...base.params, ...cases[i] },
+          scenario: { kind: "feedforward_step", target: "80 deg", t_end: 3 }, output: { n_points: 301, series: ["p2", "theta"] } }));
+      } catch (e) {
+        if (e.status !== 422) throw e;
+        // a case the valve cannot do (e.g. 80 deg out of reach): say so, keep the others
+        results.push(null); failures.push(`${labels[i]}: ${e.message.replace(/^Bad value: /, "")}`);
+      }
     }
-    const t = results[0].series.t;
-    const times = results.map((r, i) => `${labels[i]}: ${r.metrics.p2.settling_time_2pct == null ? "not settled" : r.metrics.p2.settling_time_2pct.toFixed(3) + " s"}`);
+    const ok = results.filter((r) => r);
+    if (!ok.length) throw new Error("No case of the study could run: " + failures.join("; "));
+    const t = ok[0].series.t;
+    const times = results.map((r, i) => `${labels[i]}: ${!r ? "cannot run" : r.metrics.p2.settling_time_2pct == null ? "not settled" : r.metrics.p2.settling_time_2pct.toFixed(3) + " s"}`);
     showStudy(`The paper's sweep of ${kind.slice(6)}: p2 after a feed-forward step to 80 deg`, "t (s)", "p2 (kPa gauge)", t,
-      results.map((r) => displaySeries(r, "p2")), labels, "2 % settling time of p2: " + times.join("; ") + ".");
+      results.map((r) => (r ? interpOnto(t, r.series.t, displaySeries(r, "p2")) : t.map(() => null))), labels,
+      "2 % settling time of p2: " + times.join("; ") + "." + (failures.length ? " Not possible: " + failures.join("; ") + "." : ""));
     prog.textContent = "";
     say(`Study done: ${kind}.`, "ok");
   } catch (e) { prog.textContent = ""; markBad(e); say(e.message, "error"); }
