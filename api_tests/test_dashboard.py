@@ -119,3 +119,30 @@ def test_each_page_has_its_own_scene(client):
         with sa.lock, sb.lock:
             assert math.isclose(math.degrees(sa.frame().theta), 30.0)
             assert math.isclose(math.degrees(sb.frame().theta), math.degrees(fb.theta))
+
+
+def test_viser_off(tmp_path):
+    settings = Settings(viser=False, data_dir=tmp_path, job_workers=1)
+    with TestClient(create_app(settings)) as c:
+        assert c.get("/viser/").status_code == 503
+        assert c.get("/").status_code == 200
+        with c.websocket_connect("/dashboard/scene?session=abcdefgh1234") as ws:
+            assert "not running" in ws.receive_json()["detail"]
+        with (
+            pytest.raises(WebSocketDisconnect) as exc,
+            c.websocket_connect("/viser", subprotocols=[viser_subprotocol()]) as ws,
+        ):
+            ws.receive_bytes()
+        assert exc.value.code == 1011
+
+
+def test_viser_refuses_a_moved_port(tmp_path):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        settings = Settings(viser=True, viser_port=port, data_dir=tmp_path, job_workers=1)
+        with pytest.raises(RuntimeError, match="got"), TestClient(create_app(settings)):
+            pass

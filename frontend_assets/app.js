@@ -445,9 +445,14 @@ function openSceneChannel() {
       else if (m.action === "restart") { setTime(0); setPlaying(true); }
     } else if (m.type === "error") {
       $("#scene-status").textContent = "scene: " + m.detail;
+      if (/not running/.test(m.detail)) ws.gaveUp = true;  // the server has no scene: stop trying
     }
   };
-  ws.onclose = () => { $("#scene-status").textContent = "scene: reconnecting"; setTimeout(openSceneChannel, 2000); };
+  ws.onclose = () => {
+    if (ws.gaveUp) return;
+    $("#scene-status").textContent = "scene: reconnecting";
+    setTimeout(openSceneChannel, 2000);
+  };
 }
 function sceneSend(msg) { if (S.sceneWs && S.sceneWs.readyState === 1) S.sceneWs.send(JSON.stringify(msg)); }
 function sendRun() {

@@ -226,6 +226,10 @@ async def _scene_channel(ws: WebSocket, app: FastAPI, settings: Settings) -> Non
         loop.call_soon_threadsafe(put)
 
     session = hub.open(sid, notify)
+    if session is None:
+        await ws.send_json({"type": "error", "detail": "too many scene sessions are open; try again later"})
+        await ws.close(code=1013)
+        return
 
     async def sender() -> None:
         while True:

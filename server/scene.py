@@ -344,7 +344,8 @@ class ClientScene:
         self.l_t = sc.add_label(f"{r}/labels/t", "t", position=(0.02, 0.0, 0.045), anchor="bottom-left")
         sc.add_label(
             f"{r}/labels/scale",
-            "drawn to scale (duct bore 100 mm assumed);\norifice, nozzle and gap: schematic, magnified",
+            "drawn to scale (duct bore 100 mm assumed); orifice, nozzle and gap:\n"
+            "schematic, magnified; chamber colour: p2 from ambient (blue) to supply (red)",
             position=(g.head_x, g.e - g.bore_r - 0.02, g.duct_z - DUCT_R),
             anchor="top-left",
             font_screen_scale=0.7,
@@ -631,6 +632,9 @@ class SceneSession:
         return fr
 
 
+MAX_SESSIONS = 500  # pages with a scene at once; a bound on what random session ids can cost
+
+
 class SceneHub:
     """Every session's scene on one viser server, and the thread that draws them."""
 
@@ -658,8 +662,11 @@ class SceneHub:
                 s = self.sessions[sid] = SceneSession(sid)
             return s
 
-    def open(self, sid: str, notify: Callable[[dict[str, Any]], None]) -> SceneSession:
-        """The page's channel opened: listen for the scene's commands."""
+    def open(self, sid: str, notify: Callable[[dict[str, Any]], None]) -> SceneSession | None:
+        """The page's channel opened: listen for the scene's commands (None: too many sessions)."""
+        with self.lock:
+            if sid not in self.sessions and len(self.sessions) >= MAX_SESSIONS:
+                return None
         s = self.session(sid)
         with s.lock:
             s.listeners.append(notify)
@@ -781,4 +788,7 @@ class SceneHub:
                     cs.draw(frame, view)
                     cs.drawn_version = version
                 except Exception:
-                    log.exception("scene: drawing a client failed")
+                    with s.lock:
+                        gone = cs.client.client_id not in s.clients
+                    if not gone:  # a client that just left cannot be drawn: no news
+                        log.exception("scene: drawing a client failed")
