@@ -46,9 +46,20 @@ def test_stream_samples_equal_post(live_server: ThreadServer) -> None:
         assert cols[k] == v, k  # exactly equal, sample for sample
     assert events[-1]["json"] == {"samples": 301}
     assert events[-2]["json"]["metrics"] == post["metrics"]
-    # ids count the samples sent before each chunk (an EventSource's Last-Event-ID)
+    # ids count the samples sent up to each chunk (an EventSource's Last-Event-ID)
     ids = [int(e["id"]) for e in events if e["event"] == "sample"]
-    assert ids[0] == 0 and ids == sorted(ids)
+    assert ids == sorted(set(ids)) and ids[-1] == 301 and events[-1]["id"] == "end"
+
+
+def test_reconnecting_eventsource_resumes_and_stops(live_server: ThreadServer) -> None:
+    params = {"request": json.dumps(REQ)}
+    with httpx.Client(base_url=live_server.url, timeout=60) as c:
+        full = _concat(_stream_get(c, REQ))
+        with c.stream("GET", "/api/simulate/stream", params=params, headers={"Last-Event-ID": "120"}) as r:
+            rest = _concat(sse_events(r.iter_lines()))
+        assert {k: v[120:] for k, v in full.items()} == rest  # the rest of the run, no repeats
+        r = c.get("/api/simulate/stream", params=params, headers={"Last-Event-ID": "end"})
+        assert r.status_code == 204 and r.content == b""  # an EventSource stops on 204
 
 
 def test_stream_post_variant_series_pace_and_chunk(live_server: ThreadServer) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 
 from model import ModelError, Scenario, ServoParams
@@ -33,6 +33,10 @@ class Overloaded(Exception):
     def __init__(self, msg: str, status: int = 503, retry_after: int = 1) -> None:
         super().__init__(msg)
         self.status, self.retry_after = status, retry_after
+
+
+class StreamOver(Exception):
+    """A reconnecting EventSource whose stream had ended: 204 tells it to stop."""
 
 
 def _range_ctx(model: type[BaseModel] | None, field: str) -> dict[str, Any]:
@@ -249,6 +253,10 @@ def install_handlers(app: FastAPI) -> None:
         msg = str(exc).strip() or "the model cannot run these inputs"
         item = error_item(["body"], msg, None, "model_error")
         return JSONResponse({"detail": [item]}, status_code=422)
+
+    @app.exception_handler(StreamOver)
+    async def _stream_over(request: Request, exc: StreamOver) -> Response:
+        return Response(status_code=204)
 
     @app.exception_handler(Overloaded)
     async def _overloaded(request: Request, exc: Overloaded) -> JSONResponse:

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 
 import anyio
 import numpy as np
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, Header, Query, Request
 from fastapi.responses import JSONResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import ValidationError
@@ -28,7 +28,15 @@ from ..deps import LimiterDep, SettingsDep, get_limiter
 from ..schemas import ErrorOut, SimulateOut, SimulateRequest, StreamRequest
 from ..serialize import jsonable, mat_bytes, result_payload, series_csv
 from ..settings import Settings
-from ..validation import build_params, build_scenario, check_output, error_item, fail, raise_from
+from ..validation import (
+    StreamOver,
+    build_params,
+    build_scenario,
+    check_output,
+    error_item,
+    fail,
+    raise_from,
+)
 
 router = APIRouter(tags=["simulate"])
 
@@ -116,16 +124,32 @@ class StreamJob:
     sim: Simulation
     pace: float | None  # None: as fast as possible
     chunk: int
+    skip: int = 0  # samples the client already has (from Last-Event-ID)
 
 
-def _stream_job(req: StreamRequest, settings: Settings, loc: tuple[str, ...]) -> StreamJob:
+def _resume(last_event_id: str | None) -> int:
+    """Samples to skip for a reconnecting EventSource; a stream that ended answers 204."""
+    if last_event_id is None:
+        return 0
+    if last_event_id.strip() == "end":
+        raise StreamOver()
+    try:
+        return max(0, int(last_event_id))
+    except ValueError:
+        return 0
+
+
+def _stream_job(
+    req: StreamRequest, settings: Settings, loc: tuple[str, ...], last_event_id: str | None = None
+) -> StreamJob:
+    skip = _resume(last_event_id)
     prep = prepare(req, settings, loc)
     try:
         sim = iter_simulation(prep.params, prep.scenario, **prep.grid)
     except ModelError as exc:
         fail([*loc], str(exc), None, "model_error")
     pace = None if req.pace == "max" else float(req.pace)
-    return StreamJob(prep, sim, pace, req.chunk)
+    return StreamJob(prep, sim, pace, req.chunk, skip)
 
 
 def _query_request(
@@ -141,6 +165,7 @@ def _query_request(
     pace: Annotated[
         str | None, Query(description="Overrides the request's pace: 'max' or a real-time factor.")
     ] = None,
+    last_event_id: Annotated[str | None, Header(include_in_schema=False)] = None,
 ) -> StreamJob:
     loc = ("query", "request")
     try:
@@ -155,11 +180,15 @@ def _query_request(
         req = StreamRequest.model_validate(data)
     except ValidationError as exc:
         raise_from(exc, loc)
-    return _stream_job(req, settings, loc)
+    return _stream_job(req, settings, loc, last_event_id)
 
 
-def _body_request(req: StreamRequest, settings: SettingsDep) -> StreamJob:
-    return _stream_job(req, settings, ("body",))
+def _body_request(
+    req: StreamRequest,
+    settings: SettingsDep,
+    last_event_id: Annotated[str | None, Header(include_in_schema=False)] = None,
+) -> StreamJob:
+    return _stream_job(req, settings, ("body",), last_event_id)
 
 
 def _slots(request: Request) -> Iterator[None]:
@@ -176,8 +205,8 @@ def _next(it: Iterator[dict[str, Any]]) -> dict[str, Any] | None:
 
 async def _events(job: StreamJob) -> AsyncIterator[ServerSentEvent]:
     it = iter(job.sim)
-    sent = 0
-    start = time.monotonic()
+    sent = 0  # samples passed, sent or skipped
+    start: float | None = None  # wall time of model time 0 (paced streams)
     while True:
         try:
             chunk = await anyio.to_thread.run_sync(_next, it)
@@ -191,27 +220,39 @@ async def _events(job: StreamJob) -> AsyncIterator[ServerSentEvent]:
         n = len(cols["t"])
         for a in range(0, n, job.chunk):
             piece = {k: v[a : a + job.chunk] for k, v in cols.items()}
+            m = len(piece["t"])
+            if sent + m <= job.skip:  # the client has these (a reconnecting EventSource)
+                sent += m
+                continue
+            if sent < job.skip:
+                piece = {k: v[job.skip - sent :] for k, v in piece.items()}
+                sent = job.skip
             if job.pace is not None:
+                if start is None:
+                    start = time.monotonic() - piece["t"][0] / job.pace
                 wait = start + piece["t"][-1] / job.pace - time.monotonic()
                 if wait > 0:
                     await anyio.sleep(wait)
-            yield ServerSentEvent(event="sample", id=str(sent), raw_data=json.dumps(jsonable(piece)))
             sent += len(piece["t"])
+            # the id counts the samples up to this chunk: Last-Event-ID resumes after it
+            yield ServerSentEvent(event="sample", id=str(sent), raw_data=json.dumps(jsonable(piece)))
     r = await anyio.to_thread.run_sync(job.sim.result)
     tail = {
         "metrics": {k: m.to_dict() for k, m in r.metrics.items()},
         "events": r.events,
         "stats": r.stats,
     }
-    yield ServerSentEvent(event="metrics", raw_data=json.dumps(jsonable(tail)))
-    yield ServerSentEvent(event="end", raw_data=json.dumps({"samples": sent}))
+    yield ServerSentEvent(event="metrics", id="end", raw_data=json.dumps(jsonable(tail)))
+    yield ServerSentEvent(event="end", id="end", raw_data=json.dumps({"samples": sent}))
 
 
 _STREAM_DOC = """Server-Sent Events: ``sample`` events with columnar chunks ``{"t": [...], "p2": [...],
 ...}`` (SI) as the integrator advances, then one ``metrics`` event (metrics, events, solver
 stats) and an ``end`` event ``{"samples": n}``; a run that fails mid-way sends ``error`` with
-the usual ``detail`` list instead. Close the EventSource on ``end`` or ``error`` (it would
-otherwise reconnect and run again). ``pace`` is ``max`` or a real-time factor."""
+the usual ``detail`` list instead. Each ``sample`` event's id is the number of samples sent so
+far: an EventSource that reconnects (``Last-Event-ID``) gets the rest of the run, and one that
+reconnects after ``end`` (id ``end``) gets 204, which stops it. ``pace`` is ``max`` or a
+real-time factor."""
 
 
 @router.get(
