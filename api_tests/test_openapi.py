@@ -7,33 +7,30 @@ from __future__ import annotations
 
 import json
 
-from server.openapi import DEFAULT, schema
+from server.openapi import DEFAULT, STAMP, generator, schema, shape
+
+HOW = "If the change is intended, run `python -m server.openapi` and commit api_tests/openapi.json."
+
+
+def _diff(a: dict, b: dict) -> list[str]:
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
 def test_openapi_schema_has_not_drifted() -> None:
     assert DEFAULT.exists(), "api_tests/openapi.json is missing: run `python -m server.openapi`"
     checked_in = json.loads(DEFAULT.read_text())
+    made_with = checked_in.pop(STAMP, None)
     current = json.loads(json.dumps(schema(), sort_keys=True))
-    if checked_in != current:
-        changed = sorted(
-            set(checked_in.get("paths", {})) ^ set(current.get("paths", {}))
-            | {
-                p
-                for p in current.get("paths", {})
-                if checked_in.get("paths", {}).get(p) != current["paths"][p]
-            }
-        )
-        changed_models = sorted(
-            k
-            for k in set(checked_in.get("components", {}).get("schemas", {}))
-            | set(current.get("components", {}).get("schemas", {}))
-            if checked_in.get("components", {}).get("schemas", {}).get(k)
-            != current.get("components", {}).get("schemas", {}).get(k)
-        )
-        raise AssertionError(
-            "the API's OpenAPI schema differs from api_tests/openapi.json "
-            f"(paths: {changed or 'none'}; schemas: {changed_models or 'none'}). If the change is "
-            "intended, run `python -m server.openapi` and commit api_tests/openapi.json."
+    old, new = shape(checked_in), shape(current)
+    assert old == new, (
+        f"the API differs from api_tests/openapi.json: routes {_diff(old['paths'], new['paths'])}, "
+        f"schemas {_diff(old['schemas'], new['schemas'])}. {HOW}"
+    )
+    if made_with == generator():  # same generator: every detail (descriptions, ranges, examples)
+        assert checked_in == current, (
+            f"the OpenAPI details differ from api_tests/openapi.json: paths "
+            f"{_diff(checked_in['paths'], current['paths'])}, schemas "
+            f"{_diff(checked_in['components']['schemas'], current['components']['schemas'])}. {HOW}"
         )
 
 
