@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import multiprocessing
 import os
 import sqlite3
@@ -315,6 +316,8 @@ class JobRunner:
         self._thread: threading.Thread | None = None
         self._pool: _LocalPool | _DaskPool | None = None
         self._lock = threading.Lock()
+        self._counts: dict[str, int] = {}
+        self._counts_at = -math.inf
 
     # --- lifecycle ---
     def start(self) -> None:
@@ -342,7 +345,11 @@ class JobRunner:
         return changed
 
     def counts(self) -> dict[str, int]:
-        return self.store.counts()
+        """Jobs by state, read at most once a second (health asks on the event loop)."""
+        now = time.monotonic()
+        if now - self._counts_at > 1.0:
+            self._counts, self._counts_at = self.store.counts(), now
+        return self._counts
 
     # --- the loop ---
     def _executor(self) -> _LocalPool | _DaskPool:
