@@ -100,8 +100,10 @@ from numba import njit
     I_STROKE,
     I_FSTATIC,
     I_RC,
+    I_E,
+    I_FFC,
     N_P,
-) = range(65)
+) = range(67)
 
 KIND_FF, KIND_CURRENT, KIND_ANGLE, KIND_PROF_CURRENT, KIND_PROF_SETPOINT = range(5)
 SHAPE_RAMP, SHAPE_SINE, SHAPE_TABLE = range(3)
@@ -195,7 +197,7 @@ def load_force(theta, P):
 def dy_dtheta(theta, P):
     """Twin of :func:`model.linkage.dy_dtheta`."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
-    e = l2 * math.sin(b0) - l1 * math.sin(P[I_G0])
+    e = P[I_E]  # l2 sin(b0) - l1 sin(g0), the pin's lateral offset (pack_params)
     h = e - l2 * math.sin(theta + b0)
     root = math.sqrt(max(l1**2 - h**2, 1e-30))
     return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
@@ -281,7 +283,12 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     sp = P[I_TARGET] if kind == KIND_ANGLE else profile_value(t, P, times, values)
     v, xi = x[2], x[3]
     e = sp - theta
-    ff = interp(sp, th_grid, iff_grid) if P[I_FF] > 0.5 else 0.0
+    if P[I_FF] < 0.5:
+        ff = 0.0
+    elif kind == KIND_ANGLE:
+        ff = P[I_FFC]  # interp(target, th_grid, iff_grid), the same for the whole run (pack)
+    else:
+        ff = interp(sp, th_grid, iff_grid)
     u = ff + P[I_KP] * e + P[I_KI] * xi - P[I_KD] * v / dy_dtheta(theta, P)
     i = min(max(u, 0.0), P[I_IMAX])
     windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
@@ -442,7 +449,7 @@ def _dense(s, y0, d1, d2, d3, out):
 # integrator state vector (floats) indices
 S_T, S_H, S_HACC, S_ERRACC, S_TEND, S_RTOL, S_HMAX, S_SEG0, N_S = range(9)
 # integer state indices
-J_MODE, J_K, J_NACC, J_NREJ, J_NFEV, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG = range(10)
+J_MODE, J_K, J_NACC, J_NREJ, J_NFEV, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_NSTEP, N_J = range(12)
 ST_RUNNING, ST_DONE, ST_CHUNK, ST_FAILED, ST_CHATTER, ST_MAXSTEPS = range(6)
 MAX_EVENTS = 2000
 
@@ -639,6 +646,7 @@ def integrate_chunk(
                 S[S_HACC] = h
                 S[S_ERRACC] = max(1e-2, err)
                 J[J_NACC] += 1
+                J[J_NSTEP] += 1
             else:
                 J[J_NREJ] += 1
                 if J[J_NACC] == 0:
@@ -737,9 +745,8 @@ EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open st
 _EMPTY = np.zeros(1)
 
 
-def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
-    """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
-    p, sc = ctx.p, ctx.sc
+def pack_params(p) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The parameter part of ``P`` for a :class:`~model.params.ServoParams` (scenario part zero)."""
     P = np.zeros(N_P)
     vals = {
         I_P1: p.p1, I_P0: p.p0, I_T2: p.T2, I_TSUP: p.T_supply, I_C1: p.C1, I_K: p.k, I_R: p.R,
@@ -749,11 +756,24 @@ def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-u
         I_BY: p.By, I_STRIBECK: float(p.friction == "stribeck"), I_FC: p.Fc, I_FS: p.Fs,
         I_VST: p.v_stribeck, I_VSM: p.v_smooth, I_L1: p.l1, I_L2: p.l2, I_B0: p.b0, I_G0: p.g0,
         I_LA1: p.a1, I_LB1: p.b1, I_LC1: p.c1, I_LA2: p.a2, I_LB2: p.b2, I_LC2: p.c2,
-        I_LA3: p.a3, I_LB3: p.b3, I_LC3: p.c3, I_LSCALE: p.load_scale,
+        I_LA3: p.a3, I_LB3: p.b3, I_LC3: p.c3, I_LSCALE: p.load_scale, I_RC: critical_ratio(p.k),
+        I_E: p.l2 * math.sin(p.b0) - p.l1 * math.sin(p.g0),
+    }  # fmt: skip
+    for i, v in vals.items():
+        P[i] = v
+    return P
+
+
+def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
+    sc = ctx.sc
+    P = pack_params(ctx.p)
+    vals = {
         I_TARGET: sc.target, I_CURRENT: math.nan if sc.current is None else sc.current,
         I_I0: sc.initial_current, I_TSTEP: sc.t_step, I_KP: sc.controller.kp, I_KI: sc.controller.ki,
         I_KD: sc.controller.kd, I_FF: float(sc.controller.feedforward), I_IFF: ctx.i_ff_target,
-        I_STROKE: ctx.stroke, I_FSTATIC: ctx.f_static, I_RC: critical_ratio(p.k),
+        I_STROKE: ctx.stroke, I_FSTATIC: ctx.f_static,
+        I_FFC: interp(float(sc.target), ctx.theta_grid, ctx.iff_grid),
     }  # fmt: skip
     for i, v in vals.items():
         P[i] = v
@@ -781,7 +801,9 @@ class CompiledRun:
     ``ST_*``; events and counters are in ``events()`` and ``stats()``.
     """
 
-    def __init__(self, ctx, x0: np.ndarray, mode0: int, t_eval: np.ndarray, atol: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    def __init__(  # type: ignore[no-untyped-def]
+        self, ctx, x0: np.ndarray, mode0: int, t_eval: np.ndarray, atol: np.ndarray, t0: float = 0.0
+    ) -> None:
         sv = ctx.sc.solver
         self.P, self.times, self.values = pack(ctx)
         self.th, self.yg, self.iff = ctx.theta_grid, ctx.y_grid, ctx.iff_grid
@@ -790,12 +812,13 @@ class CompiledRun:
         self.x = np.array(x0, dtype=float)
         self.atol = np.ascontiguousarray(atol, dtype=float)
         self.S = np.zeros(N_S)
-        self.S[S_T] = float(self.t_eval[0]) if self.t_eval[0] < 0 else 0.0
+        self.S[S_T] = t0
+        self.S[S_SEG0] = t0
         self.S[S_H] = 1e-5 if sv.max_step is None else min(1e-5, sv.max_step)
         self.S[S_TEND] = float(self.t_eval[-1])
         self.S[S_RTOL] = sv.rtol
         self.S[S_HMAX] = math.inf if sv.max_step is None else sv.max_step
-        self.J = np.zeros(10, dtype=np.int64)
+        self.J = np.zeros(N_J, dtype=np.int64)
         self.J[J_MODE] = mode0
         self.J[J_NEWSEG] = 1
         self.ev_t = np.zeros(MAX_EVENTS)
@@ -825,6 +848,6 @@ class CompiledRun:
         return {
             "nfev": int(self.J[J_NFEV]),
             "segments": int(self.J[J_SEG]),
-            "steps": int(self.J[J_NACC]),
+            "steps": int(self.J[J_NSTEP]),
             "rejected": int(self.J[J_NREJ]),
         }

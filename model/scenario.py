@@ -58,9 +58,12 @@ class Controller(_Physical):
 class Solver(_Physical):
     """Integrator settings. ``atol`` maps state names (p2, y, v, xi, i) to absolute tolerances."""
 
-    method: Literal["LSODA", "Radau", "BDF", "RK45", "DOP853"] = Field(
-        "LSODA",
-        description="scipy.integrate.solve_ivp method; the system is stiff (use LSODA, Radau or BDF).",
+    method: Literal["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"] = Field(
+        "Rodas4",
+        description="'Rodas4' (default): the compiled path, a RODAS4 Rosenbrock integrator over "
+        "numba twins of the model (model.compiled), about a millisecond a run. The others step "
+        "scipy.integrate's integrators over the reference right-hand side; the system is stiff "
+        "(use LSODA, Radau or BDF there).",
     )
     rtol: float = _q(1e-6, "1", "1", 1e-12, 1e-2, "Relative tolerance.")
     atol: dict[str, float] = Field(

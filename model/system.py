@@ -9,8 +9,13 @@ terminal event stops the segment when the piston reaches y = 0 or y = stroke; th
 inelastic (v = 0). On a stop the mechanical states are frozen and only the pneumatics (and the
 controller) evolve, until the net force away from the stop exceeds the static friction (a second
 event). The piston therefore never passes through a stop, and no stiff contact spring is needed.
-The smooth friction (tanh with a 5 mm/s scale) keeps the equations stiff (a pole near -5e3 1/s):
-LSODA is the default integrator.
+The smooth friction (tanh with a 5 mm/s scale) keeps the equations stiff (a pole near -5e3 1/s).
+
+Two integrators run the same hybrid logic. The default, ``Rodas4``, is the compiled path of
+:mod:`model.compiled` (numba twins of the component functions, tested against them, and a RODAS4
+Rosenbrock integrator): a 3 s run takes about a millisecond. ``LSODA``, ``Radau``, ``BDF``,
+``RK45`` and ``DOP853`` step scipy's integrators over :func:`rhs`, the reference form (the
+accuracy tests compare the two).
 """
 
 from __future__ import annotations
@@ -18,12 +23,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 from scipy.optimize import brentq
 
+from . import compiled
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import load_force, load_torque
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
@@ -90,19 +97,33 @@ def _profile_value(pr: Profile, t: Any) -> Any:
     return np.interp(t, pr.times, pr.values)
 
 
-def make_context(p: ServoParams, sc: Scenario) -> Context:
-    """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
-    try:
-        check_assembly(p)
-    except ValueError as exc:
-        raise ModelError(str(exc)) from None
+@lru_cache(maxsize=256)
+def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The linkage-inverse and feed-forward tables of one parameter set, and p2 at 0 mA.
+
+    They depend on the parameters only, so they are cached (ServoParams is frozen): a repeated
+    or interactive run with the same parameters skips them. The arrays are read-only.
+    """
+    check_assembly(p)
     theta_grid = np.linspace(0.0, p.theta_max, _N_TABLE)
     y_grid = y_of_theta(theta_grid, p)
     raw = feedforward_current(theta_grid, p)
     # out of reach below (the nozzle cannot vent enough: 0 mA) or above (i_max)
     ph = holding_pressure(theta_grid, p)
-    p_lo = static_pressure(gap(0.0, p), p)
+    # static_pressure's compiled twin: the same bisection, microseconds instead of milliseconds
+    p_lo = float(compiled.static_pressure(float(gap(0.0, p)), compiled.pack_params(p)))
     iff = np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
+    for a in (theta_grid, y_grid, iff):
+        a.flags.writeable = False
+    return theta_grid, y_grid, iff, p_lo
+
+
+def make_context(p: ServoParams, sc: Scenario) -> Context:
+    """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
+    try:
+        theta_grid, y_grid, iff, p_lo = _tables(p)
+    except ValueError as exc:
+        raise ModelError(str(exc)) from None
     i_target = float("nan")
     if sc.kind in ("feedforward_step", "angle_step"):
         i_target = float(feedforward_current(sc.target, p))
@@ -357,7 +378,58 @@ def integrate_iter(
     chunk = flush(force=True)
     if chunk is not None:
         yield chunk
-    stats.update(nfev=int(nfev), segments=segments)
+    stats.update(nfev=int(nfev), segments=segments, method=sv.method)
+
+
+_COMPILED_STATUS = {
+    compiled.ST_FAILED: "the step size fell below the resolution of t",
+    compiled.ST_MAXSTEPS: "too many steps",
+}
+
+
+def integrate_iter_compiled(
+    ctx: Context,
+    t_eval: np.ndarray,
+    events: list[dict[str, Any]],
+    stats: dict[str, Any],
+    chunk: int = CHUNK_SAMPLES,
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """:func:`integrate_iter` on the compiled path (RODAS4 over the numba twins).
+
+    Each chunk holds at least ``chunk`` samples (the integrator stops after a whole step) and the
+    run resumes exactly where it stopped, so the samples do not depend on ``chunk``.
+    """
+    sv = ctx.sc.solver
+    atol = np.array([sv.atol[s] for s in STATES])
+    x = initial_state(ctx)
+    run = compiled.CompiledRun(ctx, x, _mode_at_rest(x, ctx), t_eval, atol)
+    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
+    if deadline is not None:
+        chunk = min(chunk, 2000)  # look at the clock now and then
+    n_events = 0
+    while not run.done:
+        t, X = run.advance(chunk)
+        new = run.events()
+        events.extend(new[n_events:])
+        n_events = len(new)
+        status = run.status
+        t_now = float(run.S[compiled.S_T])
+        if status == compiled.ST_CHATTER:
+            raise ModelError(
+                "the piston chatters on an end stop (too many contacts); tighten the solver "
+                "tolerances or change the friction"
+            )
+        if status in _COMPILED_STATUS:
+            raise ModelError(f"the integrator failed at t = {t_now:.4g} s: {_COMPILED_STATUS[status]}")
+        if deadline is not None and time.monotonic() > deadline:
+            raise ModelError(
+                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t_now:.4g} s"
+            )
+        if t.size:
+            X = X.copy()
+            X[1] = np.clip(X[1], 0.0, ctx.stroke)
+            yield t, X
+    stats.update(run.stats(), method="Rodas4")
 
 
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
@@ -413,10 +485,18 @@ class Simulation:
         self.stats: dict[str, Any] = {}
         self._t: list[np.ndarray] = []
         self._x: list[np.ndarray] = []
-        self._iter = integrate_iter(self.ctx, self.t_eval, self.events, self.stats)
+        self._compiled = self.scenario.solver.method == "Rodas4"
+        self._started = False
+        self._iter = self._raw(CHUNK_SAMPLES)
+
+    def _raw(self, chunk: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        if self._compiled:
+            return integrate_iter_compiled(self.ctx, self.t_eval, self.events, self.stats, chunk)
+        return integrate_iter(self.ctx, self.t_eval, self.events, self.stats)
 
     def __iter__(self) -> Iterator[dict[str, np.ndarray]]:
         """Yield chunks ``{"t": ..., "p2": ..., ...}`` of every series (SI)."""
+        self._started = True
         for t, X in self._iter:
             series = series_of(t, X, self.ctx)
             if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
@@ -427,11 +507,18 @@ class Simulation:
 
     def result(self) -> SimResult:
         """The whole run (integrating whatever has not been consumed yet), with metrics."""
-        for _ in self:
-            pass
+        if not self._started:
+            # nobody streams: one chunk (the samples are the same, see integrate_iter_compiled)
+            self._started = True
+            self._iter = self._raw(max(len(self.t_eval), 1))
+        for t, X in self._iter:
+            self._t.append(t)
+            self._x.append(X)
         t = np.concatenate(self._t)
         X = np.concatenate(self._x, axis=1)
         series = series_of(t, X, self.ctx)
+        if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
+            raise ModelError("the run produced non-finite values; check the parameters and tolerances")
         metrics = {k: step_metrics(t, series[k], t_step=self.scenario.t_step) for k in METRIC_SERIES}
         return SimResult(
             t=t,

@@ -1,0 +1,182 @@
+"""The compiled path: each scalar twin against its component function, and whole runs against a
+tight reference (scipy Radau, rtol 1e-10) within 0.05 kPa on p2 and 0.02 deg on theta."""
+
+import math
+
+import numpy as np
+import pytest
+
+from model import Scenario, ServoParams, simulate
+from model import compiled as C
+from model.actuator import acceleration, drive_force, friction_force, spring_force
+from model.aero import load_force
+from model.flow import critical_ratio, flow_function, orifice_flow, q_in, q_out, static_pressure
+from model.linkage import dy_dtheta
+from model.system import command, make_context, rhs
+from model.torque_motor import gap
+
+PRESETS = [ServoParams(), ServoParams.preset("physical")]
+REL = 1e-12
+
+
+def _P(p, sc=None):
+    ctx = make_context(p, sc or Scenario(kind="angle_step"))
+    return ctx, *C.pack(ctx)
+
+
+@pytest.mark.parametrize("k", [1.05, 1.4, 1.67])
+def test_flow_function_twin(k):
+    assert C.critical_ratio(k) == pytest.approx(critical_ratio(k), rel=REL)
+    for r in np.concatenate([np.linspace(-0.1, 1.1, 241), [critical_ratio(k), 0.999, 0.9995, 1.0]]):
+        assert C.flow_function(r, k) == pytest.approx(float(flow_function(r, k)), rel=1e-12, abs=1e-15)
+        assert C.flow_function(r, k, critical_ratio(k)) == pytest.approx(
+            float(flow_function(r, k)), rel=1e-12, abs=1e-15
+        )
+
+
+def test_orifice_flow_twin():
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        pa, pb = rng.uniform(5e4, 4e5, 2)
+        ta, tb = rng.uniform(250, 600, 2)
+        area = rng.uniform(0, 1e-5)
+        want = float(orifice_flow(area, 0.6, pa, ta, pb, tb, 1.4, 287.0))
+        got = C.orifice_flow(area, 0.6, pa, ta, pb, tb, 1.4, 287.0)
+        assert got == pytest.approx(want, rel=REL, abs=1e-20)
+    assert C.orifice_flow(1e-6, 0.6, 1e5, 300.0, 1e5, 300.0, 1.4, 287.0) == 0.0
+
+
+@pytest.mark.parametrize("p", PRESETS)
+def test_component_twins(p):
+    ctx, P, _, _ = _P(p)
+    for p2 in np.linspace(p.p0 * 0.9, p.p1 * 1.1, 25):
+        for x1 in (0.0, 1e-5, 5e-5, 9.5e-5, p.d2):
+            assert C.q_out(p2, x1, P) == pytest.approx(float(q_out(p2, x1, p)), rel=REL, abs=1e-20)
+        assert C.q_in(p2, P) == pytest.approx(float(q_in(p2, p)), rel=REL, abs=1e-20)
+    for i in np.linspace(0, 0.1, 21):
+        assert C.gap(i, P) == pytest.approx(float(gap(i, p)), rel=REL, abs=1e-18)
+    for th in np.linspace(0, math.pi / 2, 31):
+        assert C.load_force(th, P) == pytest.approx(float(load_force(th, p)), rel=REL, abs=1e-12)
+        assert C.dy_dtheta(th, P) == pytest.approx(float(dy_dtheta(th, p)), rel=REL)
+    for v in np.linspace(-0.2, 0.2, 41):
+        assert C.friction_force(v, P) == pytest.approx(float(friction_force(v, p)), rel=REL, abs=1e-12)
+    for y in np.linspace(0, ctx.stroke, 11):
+        th = float(ctx.theta(y))
+        assert C.interp(y, ctx.y_grid, ctx.theta_grid) == pytest.approx(th, rel=REL, abs=1e-15)
+        assert C.spring_force(y, P) == pytest.approx(float(spring_force(y, p)), rel=REL)
+        for p2 in (1.2e5, 1.6e5):
+            assert C.drive_force(p2, y, th, P) == pytest.approx(float(drive_force(p2, y, th, p)), rel=1e-9)
+            for v in (-0.05, 0.0, 0.01):
+                want = float(acceleration(p2, y, v, th, p))
+                assert C.acceleration(p2, y, v, th, P) == pytest.approx(want, rel=1e-9, abs=1e-9)
+    for x1 in (2e-5, 6e-5, 9e-5):
+        assert C.static_pressure(x1, P) == pytest.approx(float(static_pressure(x1, p)), rel=1e-12)
+
+
+SCENARIOS = [
+    Scenario(kind="feedforward_step", target="80 deg"),
+    Scenario(kind="angle_step", target="80 deg", controller={"ki": "0.5 mA/(deg*s)"}),
+    Scenario(kind="current_step", current="30 mA", t_step=0.2),
+    Scenario(kind="angle_step", target="60 deg", t_step=0.1, initial_current="5 mA", start="equilibrium"),
+    Scenario(
+        kind="profile",
+        profile={"of": "setpoint", "shape": "sine", "offset": "60 deg", "amplitude": "5 deg"},
+    ),
+    Scenario(kind="profile", profile={"of": "current", "shape": "ramp", "start": "0 mA", "end": "40 mA"}),
+    Scenario(
+        kind="profile",
+        profile={
+            "of": "setpoint",
+            "shape": "table",
+            "times": [0, 1, 2],
+            "values": ["50 deg", "70 deg", "65 deg"],
+        },
+    ),
+]
+
+
+@pytest.mark.parametrize("p", PRESETS, ids=["paper", "physical"])
+@pytest.mark.parametrize("sc", SCENARIOS, ids=lambda s: s.kind)
+def test_rhs_and_command_twins(p, sc):
+    ctx, P, times, values = _P(p, sc)
+    rng = np.random.default_rng(2)
+    out = np.empty(5)
+    for _ in range(40):
+        x = np.array([rng.uniform(p.p0, p.p1), rng.uniform(0, ctx.stroke), rng.uniform(-0.2, 0.2), 0.0, 0.02])
+        x[3] = rng.uniform(-0.1, 0.1)
+        t = rng.uniform(0, 3)
+        for mode in (C.FREE, C.LOW, C.HIGH):
+            C.rhs_into(t, x, mode, P, ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out)
+            want = rhs(t, x, ctx, mode)
+            np.testing.assert_allclose(out, want, rtol=1e-9, atol=1e-12)
+        th = float(ctx.theta(x[1]))
+        i, sp, dxi = C.command_at(t, x, th, P, ctx.theta_grid, ctx.iff_grid, times, values)
+        wi, wsp, wdxi = command(t, x, ctx)
+        assert i == pytest.approx(float(wi), rel=1e-9, abs=1e-15)
+        assert dxi == pytest.approx(float(wdxi), rel=1e-9, abs=1e-15)
+        assert (math.isnan(sp) and np.isnan(wsp)) or sp == pytest.approx(float(wsp), rel=1e-12)
+
+
+def _reference(p, sc, method="Radau"):
+    solver = sc.solver.model_copy(update={"method": method, "rtol": 1e-10})
+    return simulate(p, sc.model_copy(update={"solver": solver}))
+
+
+def _assert_close(fast, ref):
+    assert np.max(np.abs(fast["p2"] - ref["p2"])) <= 50.0  # 0.05 kPa
+    assert np.degrees(np.max(np.abs(fast["theta"] - ref["theta"]))) <= 0.02
+    assert [e["event"] for e in fast.events] == [e["event"] for e in ref.events]
+
+
+@pytest.mark.parametrize("kind", ["feedforward_step", "angle_step"])
+def test_fast_path_matches_tight_reference_paper(kind):
+    """The benchmark runs: paper preset, 3 s, rtol 1e-6, atol 1 Pa, 1e-7 m, 1e-6 m/s."""
+    p = ServoParams()
+    sc = Scenario(kind=kind, target="80 deg", t_end=3.0)
+    fast = simulate(p, sc)
+    assert fast.stats.get("method") == "Rodas4"
+    _assert_close(fast, _reference(p, sc))
+
+
+@pytest.mark.parametrize(
+    ("p", "sc", "method"),
+    [
+        # scipy's Radau and BDF stop on NaNs here (their numerical Jacobian steps the armature
+        # and Stribeck states far out): the tight reference is LSODA at rtol 1e-10 instead
+        (ServoParams.preset("physical"), Scenario(kind="angle_step", target="70 deg", t_end=2.0), "LSODA"),
+        (ServoParams(), Scenario(kind="current_step", current="100 mA", t_end=1.5), "Radau"),  # open stop
+        (
+            ServoParams(V="75 mL", d1="0.75 mm"),
+            Scenario(kind="angle_step", target="60 deg", t_end=3.0),
+            "Radau",
+        ),
+        (ServoParams(), SCENARIOS[4].model_copy(update={"t_end": 2.0}), "Radau"),
+    ],
+    ids=["physical", "open-stop", "other-valve", "sine-setpoint"],
+)
+def test_fast_path_matches_tight_reference_elsewhere(p, sc, method):
+    _assert_close(simulate(p, sc), _reference(p, sc, method))
+
+
+def test_chunked_run_equals_whole_run():
+    """Stopping after every few samples and resuming gives the very same numbers."""
+    p, sc = ServoParams(), Scenario(kind="angle_step", target="80 deg", t_end=1.0)
+    whole = simulate(p, sc)
+    from model import iter_simulation
+
+    chunks = list(iter_simulation(p, sc))
+    assert len(chunks) > 2
+    for name in ("p2", "y", "v", "theta", "current"):
+        np.testing.assert_array_equal(np.concatenate([c[name] for c in chunks]), whole[name])
+
+
+def test_batch_rows_equal_run_case_rows():
+    from model.batch import run_cases
+    from model.sweeps import run_case
+
+    base, sc = ServoParams(), Scenario(kind="feedforward_step", target="80 deg", t_end=1.0)
+    cases = [{"d1": 0.75e-3}, {"V": 25e-6}, {"d1": 0.1e-3}]  # the last cannot reach 80 deg
+    rows = run_cases(base.model_dump(), cases, sc.model_dump(), ("n",))
+    for case, row in zip(cases, rows, strict=True):
+        assert row == run_case((base.model_dump(), case, sc.model_dump(), ("n",), False))
+    assert [r["ok"] for r in rows] == [True, True, False]
