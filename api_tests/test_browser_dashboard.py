@@ -151,6 +151,14 @@ def _shot(page, name: str) -> Path:
     return path
 
 
+def _dismiss_notice(page) -> None:
+    """Close viser's notice about software WebGL (headless chromium): it would cover the scene."""
+    close = page.frame_locator("#scene").locator(".mantine-Notification-closeButton")
+    with contextlib.suppress(Exception):
+        for _ in range(close.count()):
+            close.first.click(timeout=3000)
+
+
 def _scene_pixels(page):
     """The scene iframe's pixels as an (h, w, 3) array."""
     import numpy as np
@@ -191,28 +199,18 @@ def test_page_loads(page):
 def test_scene_connects_and_draws(page):
     frame = page.frame_locator("#scene")
     frame.locator("text=Connected").first.wait_for(timeout=60_000)
-    # viser's notice about software WebGL (headless chromium) would cover the screenshot
-    notice = frame.locator("text=Software WebGL rendering detected")
-    if notice.count():
-        with contextlib.suppress(Exception):
-            notice.locator(
-                "xpath=ancestor::div[contains(@class,'mantine-Notification-root')]//button"
-            ).first.click(timeout=3000)
     page.wait_for_function("document.querySelector('#scene-status').textContent.includes('connected')")
     _wait_run(page, 1)
     deadline = time.monotonic() + 60
     while not _scene_drawn(_scene_pixels(page)):
         assert time.monotonic() < deadline, "the scene never drew the mechanism"
         time.sleep(0.5)
+    _dismiss_notice(page)
     # slow playback from the start: the plate is opening, so the picture must change
     page.select_option("#speed", "0.1")
     page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
     page.wait_for_function("S.t > 0.04")
     a = _scene_pixels(page)
-    # the README's screenshot: the dashboard mid-animation, the plate on its way open
-    page.wait_for_function("S.t > 0.16")
-    SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT))
     page.wait_for_function("S.t > 0.25")
     b = _scene_pixels(page)
     import numpy as np
@@ -296,6 +294,15 @@ def test_demo_advances(page):
     # the first step's run is kept for comparison with the smaller orifice
     assert page.locator("#metrics tbody tr").count() == 2
     _shot(page, "5-demo")
+    # the README's screenshot: the dashboard mid-animation (the smaller orifice's plate on its way
+    # open, the first step's run kept beside it)
+    page.select_option("#speed", "0.25")
+    page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
+    page.wait_for_function("S.t > 0.42")
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    _dismiss_notice(page)
+    page.evaluate("window.scrollTo(0, 0)")
+    page.screenshot(path=str(SCREENSHOT))
     assert not page.errors, page.errors  # type: ignore[attr-defined]
 
 

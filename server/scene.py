@@ -341,14 +341,8 @@ class ClientScene:
         self.l_y = sc.add_label(
             f"{r}/labels/y", "y", position=(g.head_x, g.e - g.bore_r, g.bore_r), anchor="bottom-center"
         )
-        self.l_t = sc.add_label(f"{r}/labels/t", "t", position=(0.02, 0.0, 0.045), anchor="bottom-left")
-        sc.add_label(
-            f"{r}/labels/scale",
-            "drawn to scale (duct bore 100 mm assumed); orifice, nozzle and gap:\n"
-            "schematic, magnified; chamber colour: p2 from ambient (blue) to supply (red)",
-            position=(g.head_x, g.e - g.bore_r - 0.02, g.duct_z - DUCT_R),
-            anchor="top-left",
-            font_screen_scale=0.7,
+        self.l_t = sc.add_label(
+            f"{r}/labels/t", "t", position=(0.0, -DUCT_R - 0.005, g.duct_z - DUCT_R), anchor="top-left"
         )
         sc.add_grid(
             f"{r}/grid",
