@@ -432,6 +432,46 @@ def integrate_iter_compiled(
     stats.update(run.stats(), method="Rodas4")
 
 
+def advance(
+    ctx: Context, x: np.ndarray, mode: int, t0: float, t1: float, h: float | None = None
+) -> tuple[np.ndarray, int, list[dict[str, Any]], float]:
+    """Advance a hybrid state from ``t0`` to ``t1`` on the compiled path (live sessions).
+
+    Returns ``(x, mode, events, h)``: the state at t1 (stroke clipped to the stops), the segment
+    mode there (``FREE``, ``LOW``, ``HIGH``), the end-stop events on the way and the step size
+    to pass as ``h`` to the next call (so a run of short calls does not restart from tiny steps).
+    Raises :class:`ModelError` as :func:`simulate` does.
+    """
+    sv = ctx.sc.solver
+    atol = np.array([sv.atol[s] for s in STATES])
+    run = compiled.CompiledRun(ctx, x, mode, np.array([t0, t1]), atol, t0=t0)
+    if h is not None and h > 0:
+        run.S[compiled.S_H] = h
+    run.advance(2)
+    status = run.status
+    if status == compiled.ST_CHATTER:
+        raise ModelError("the piston chatters on an end stop (too many contacts)")
+    if status in _COMPILED_STATUS:
+        raise ModelError(
+            f"the integrator failed at t = {run.S[compiled.S_T]:.4g} s: {_COMPILED_STATUS[status]}"
+        )
+    x_new = run.x.copy()
+    x_new[1] = min(max(x_new[1], 0.0), ctx.stroke)
+    if not np.all(np.isfinite(x_new)):
+        raise ModelError("the run produced non-finite values; check the parameters and tolerances")
+    return x_new, int(run.J[compiled.J_MODE]), run.events(), float(run.S[compiled.S_H])
+
+
+def warm_up() -> None:
+    """Run a short simulation so that the compiled code is loaded (or compiled and cached).
+
+    The compiled functions are cached on disk (numba ``cache=True``): a process that finds the
+    cache loads them in a fraction of a second, one that does not compiles them (about 15 s).
+    A server calls this at start-up so that its first request does not pay either.
+    """
+    simulate(ServoParams(), Scenario(kind="angle_step", t_end=0.05))
+
+
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
     """Every named series from the states, evaluated with the same functions as the ODE."""
     p = ctx.p

@@ -180,3 +180,21 @@ def test_batch_rows_equal_run_case_rows():
     for case, row in zip(cases, rows, strict=True):
         assert row == run_case((base.model_dump(), case, sc.model_dump(), ("n",), False))
     assert [r["ok"] for r in rows] == [True, True, False]
+
+
+def test_advance_in_ticks_follows_simulate():
+    """Live sessions: many short advances end where one run ends (to the tolerance)."""
+    from model.system import _mode_at_rest, advance, initial_state
+
+    p, sc = ServoParams(), Scenario(kind="angle_step", target="80 deg", t_end=1.5)
+    ctx = make_context(p, sc)
+    x, mode, t, h, events = initial_state(ctx), 0, 0.0, None, []
+    mode = _mode_at_rest(x, ctx)
+    for _ in range(90):
+        x, mode, ev, h = advance(ctx, x, mode, t, t + 1 / 60, h)
+        events += ev
+        t += 1 / 60
+    r = simulate(p, sc)
+    assert abs(x[0] - r["p2"][-1]) <= 50.0
+    assert math.degrees(abs(float(ctx.theta(x[1])) - r["theta"][-1])) <= 0.02
+    assert [e["event"] for e in events] == [e["event"] for e in r.events]
