@@ -1,0 +1,292 @@
+"""Speed and scale benchmarks of apu-servo (issue 5), each figure beside its baseline and ratio.
+
+    python -m benchmarks.run            # everything (about 6-8 minutes on 2 shared cores)
+    python -m benchmarks.run --quick    # smaller Monte Carlo and shorter server loads
+    python -m benchmarks.run --only single,sweep
+
+Sections: ``single`` (one warm simulation against scipy LSODA over a plain-Python rhs), ``sweep``
+(1,000 cases on 2 processes), ``dask`` (Monte Carlo on a local Dask cluster, 1 against 2
+workers), ``server`` (REST latency and throughput, 20 live clients, cold start of
+``apu-servo serve``). Everything binds to 127.0.0.1 and every phase is bounded in time; the
+processes started here are stopped by their own handles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+ROWS: list[tuple[str, str, str, str, str]] = []
+
+
+def row(name: str, value: str, baseline: str, ratio: str, verdict: str) -> None:
+    ROWS.append((name, value, baseline, ratio, verdict))
+    print(f"  {name:<52} {value:>14} {baseline:>16} {ratio:>9}  {verdict}", flush=True)
+
+
+def _timeit(f: Callable[[], Any], n: int, budget: float) -> list[float]:
+    f()  # warm
+    out: list[float] = []
+    t_stop = time.perf_counter() + budget
+    for _ in range(n):
+        t0 = time.perf_counter()
+        f()
+        out.append(time.perf_counter() - t0)
+        if time.perf_counter() > t_stop and len(out) >= 3:
+            break
+    return out
+
+
+# --- one simulation -----------------------------------------------------------------------------
+def bench_single(args: argparse.Namespace) -> None:
+    from model import Scenario, ServoParams, simulate
+    from model.metrics import step_metrics
+    from model.results import METRIC_SERIES
+    from model.system import Context, integrate_iter_compiled, make_context, series_of, time_grid
+
+    from .baseline import check_against_model, run_baseline
+
+    print("\n[single] paper preset, 3 s, rtol 1e-6, atol 1 Pa / 1e-7 m / 1e-6 m/s (median of repeats)")
+    p = ServoParams()
+    for kind in ("feedforward_step", "angle_step"):
+        sc = Scenario(kind=kind, target="80 deg", t_end=3.0)
+        ctx = make_context(p, sc)
+        assert check_against_model(ctx) < 1e-9
+        grid = time_grid(sc.t_end)
+
+        def baseline(ctx: Context = ctx, grid: np.ndarray = grid, sc: Scenario = sc) -> None:
+            c = make_context(ctx.p, sc)
+            t, X, _ = run_baseline(c, grid)
+            s = series_of(t, X, c)
+            {k: step_metrics(t, s[k]) for k in METRIC_SERIES}
+
+        def base_integ(ctx: Context = ctx, grid: np.ndarray = grid) -> None:
+            run_baseline(ctx, grid)
+
+        def fast_integ(ctx: Context = ctx, grid: np.ndarray = grid) -> None:
+            for _ in integrate_iter_compiled(ctx, grid, [], {}, chunk=len(grid)):
+                pass
+
+        def fresh(sc: Scenario = sc, counter: list[int] = [0]) -> None:  # noqa: B006
+            # a parameter set never seen before: the tables are built, not taken from the cache
+            counter[0] += 1
+            simulate(ServoParams(Fc=8.25 + 1e-9 * counter[0]), sc)
+
+        tb = statistics.median(_timeit(baseline, 15, 10.0))
+        tf = statistics.median(_timeit(lambda sc=sc: simulate(p, sc), 200, 5.0))
+        tbi = statistics.median(_timeit(base_integ, 15, 10.0))
+        tfi = statistics.median(_timeit(fast_integ, 200, 5.0))
+        tfr = statistics.median(_timeit(fresh, 50, 5.0))
+        ok = "met" if tb / tf >= 20 else "NOT met"
+        row(
+            f"{kind}: simulate(), warm",
+            f"{tf * 1e3:.2f} ms",
+            f"{tb * 1e3:.1f} ms",
+            f"{tb / tf:.1f}x",
+            f"{ok} (>= 20x)",
+        )
+        row(
+            f"{kind}: integration only", f"{tfi * 1e3:.2f} ms", f"{tbi * 1e3:.1f} ms", f"{tbi / tfi:.1f}x", ""
+        )
+        row(
+            f"{kind}: simulate(), new parameters (tables built)",
+            f"{tfr * 1e3:.2f} ms",
+            f"{tb * 1e3:.1f} ms",
+            f"{tb / tfr:.1f}x",
+            "",
+        )
+
+
+# --- a 1,000-case sweep -------------------------------------------------------------------------
+def sweep_tasks(n_side: int = 10) -> tuple[list[Any], Any, Any]:
+    from model import Scenario, ServoParams
+    from model.sweeps import grid_cases
+
+    base, sc = ServoParams(), Scenario(kind="feedforward_step", target="80 deg", t_end=3.0)
+    vary = {
+        "V": [f"{v:g} mL" for v in np.linspace(25, 125, n_side)],
+        "d1": [f"{d:g} mm" for d in np.linspace(0.25, 1.25, n_side)],
+        "T2": [f"{t:g} degC" for t in np.linspace(30, 230, n_side)],
+    }
+    cases = grid_cases(vary)
+    bd, sd = base.model_dump(), sc.model_dump()
+    return [(bd, c, sd, ("n",), False) for c in cases], base, sc
+
+
+def run_batch(tasks: Sequence[Any]) -> tuple[list[tuple[bool, float | None]], float]:
+    """Run :func:`model.sweeps.run_case` tasks sharing one base, scenario and hold as one
+    :func:`model.batch.run_cases` call; keep the paper's response time, and the CPU time used."""
+    from model.batch import run_cases
+
+    c0 = time.process_time()
+    base, _, scen, hold, series = tasks[0]
+    rows = run_cases(base, [t[1] for t in tasks], scen, hold, series)
+    out = [(bool(r["ok"]), r.get("p2.settling_time_2pct")) for r in rows]
+    return out, time.process_time() - c0
+
+
+def _warm() -> bool:
+    from model import Scenario, ServoParams, simulate
+
+    simulate(ServoParams(), Scenario(t_end=0.2))
+    return True
+
+
+def _chunks(xs: Sequence[Any], n: int) -> list[Sequence[Any]]:
+    return [xs[i : i + n] for i in range(0, len(xs), n)]
+
+
+def bench_sweep(args: argparse.Namespace) -> None:
+    from model import ServoParams
+    from model.sweeps import apply_case
+
+    from .baseline import baseline_simulation
+
+    print("\n[sweep] V x d1 x T2 grid, 10 x 10 x 10 = 1,000 cases, n held by d2, feedforward_step 3 s")
+    tasks, _, sc = sweep_tasks()
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(2, mp_context=__import__("multiprocessing").get_context("spawn")) as pool:
+        list(pool.map(_warm_n, range(2)))
+        t_ready = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        rows = [r for batch, _ in pool.map(run_batch, _chunks(tasks, 50)) for r in batch]
+        wall = time.perf_counter() - t1
+    ok = sum(1 for r in rows if r[0])
+    # the baseline: the same cases through LSODA over the plain-Python rhs, timed on a sample
+    rng = np.random.default_rng(0)
+    sample = rng.choice(len(tasks), size=12, replace=False)
+    tb = []
+    for k in sample:
+        params = apply_case(ServoParams(), tasks[k][1], ("n",))
+        t_a = time.perf_counter()
+        with contextlib.suppress(ValueError):
+            baseline_simulation(params, sc)
+        tb.append(time.perf_counter() - t_a)
+    base_wall = statistics.mean(tb) * len(tasks) / 2  # as if spread perfectly over 2 cores
+    verdict = "met" if wall <= 3.0 else "NOT met"
+    row(
+        "sweep 1,000 cases, 2 processes (warm pool)",
+        f"{wall:.2f} s",
+        f"{base_wall:.1f} s*",
+        f"{base_wall / wall:.1f}x",
+        f"{verdict} (<= 3 s)",
+    )
+    row("  pool start + warm-up (spawn, import, load compiled code)", f"{t_ready:.2f} s", "", "", "")
+    row(f"  cases ok / total: {ok} / {len(tasks)}", "", "", "", "")
+    print("  * baseline: mean of 12 sampled cases x 1,000 / 2 cores (a full baseline sweep takes minutes)")
+
+
+def _warm_n(_: int) -> bool:
+    return _warm()
+
+
+# --- Monte Carlo on Dask -------------------------------------------------------------------------
+def bench_dask(args: argparse.Namespace) -> None:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        row("dask Monte Carlo", "skipped", "", "", "distributed not installed")
+        return
+    from model import Scenario, ServoParams
+    from model.sweeps import monte_carlo_cases
+
+    n = args.mc_cases
+    print(f"\n[dask] Monte Carlo, {n:,} cases (p1 +-10 kPa, T2 sigma 5 K, d1 +-0.02 mm), angle_step 3 s")
+    base, sc = ServoParams(), Scenario(kind="angle_step", target="80 deg", t_end=3.0)
+    tol = {
+        "p1": {"dist": "uniform", "half_width": "10 kPa"},
+        "T2": {"dist": "normal", "sigma": "5 K"},
+        "d1": {"dist": "uniform", "half_width": "0.02 mm"},
+    }
+    cases = monte_carlo_cases(base, tol, n, seed=0)
+    bd, sd = base.model_dump(), sc.model_dump()
+    tasks = [(bd, c, sd, (), False) for c in cases]
+    batches = _chunks(tasks, 500)
+    times: dict[int, float] = {}
+    cpu_par: dict[int, float] = {}
+    for workers in (1, 2):
+        with (
+            LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=40,
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            client.run(_warm)
+            t0 = time.perf_counter()
+            futs = client.map(run_batch, batches, pure=False)
+            res = client.gather(futs)
+            times[workers] = time.perf_counter() - t0
+        done = sum(len(b) for b, _ in res)
+        ok = sum(1 for b, _ in res for r in b if r[0])
+        cpu = sum(c for _, c in res)
+        cpu_par[workers] = cpu / times[workers]
+        row(
+            f"dask {workers} worker(s): {done:,} cases ({ok:,} ok)",
+            f"{times[workers]:.1f} s",
+            "",
+            f"{done / times[workers]:.0f}/s",
+            f"CPU {cpu / done * 1e3:.2f} ms/case, "
+            f"{cpu_par[workers]:.2f} cores busy; load avg {os.getloadavg()[0]:.1f}",
+        )
+    speedup = times[1] / times[2]
+    verdict = "met" if speedup >= 1.7 else "NOT met"
+    row(
+        "dask scaling, 2 workers against 1",
+        f"{speedup:.2f}x",
+        "2.00x ideal",
+        f"{speedup / 2:.0%}",
+        f"{verdict} (>= 1.7x)",
+    )
+    print("  (cores busy = the workers' CPU time over the wall time: below 2 with 2 workers means the")
+    print("   other processes on this shared machine held the second core, not that the work serialised)")
+
+
+# --- the server -----------------------------------------------------------------------------------
+def bench_server(args: argparse.Namespace) -> None:
+    from . import server_load
+
+    server_load.run_all(args, row)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="10,000 Monte Carlo cases, shorter server loads")
+    ap.add_argument("--mc-cases", type=int, default=None, help="Monte Carlo cases (default 100,000)")
+    ap.add_argument("--only", default="single,sweep,dask,server", help="comma-separated sections")
+    args = ap.parse_args(argv)
+    if args.mc_cases is None:
+        args.mc_cases = 10_000 if args.quick else 100_000
+    import numba
+    import scipy
+
+    print(
+        f"apu-servo benchmarks: Python {platform.python_version()}, numpy {np.__version__}, "
+        f"scipy {scipy.__version__}, numba {numba.__version__}, {os.cpu_count()} CPUs, "
+        f"load average {os.getloadavg()[0]:.1f} (the machine is shared: figures are noisy)"
+    )
+    print(f"  {'figure':<52} {'value':>14} {'baseline':>16} {'ratio':>9}  target")
+    t0 = time.perf_counter()
+    sections = {"single": bench_single, "sweep": bench_sweep, "dask": bench_dask, "server": bench_server}
+    for name in args.only.split(","):
+        sections[name.strip()](args)
+    print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
