@@ -150,7 +150,9 @@ def test_limits(http: httpx.Client) -> None:
 def test_run_wall_time_budget_is_a_clear_422(tmp_path) -> None:
     app = create_app(make_settings(tmp_path, run_wall_time=0.01))
     with TestClient(app) as c:
-        r = c.post("/api/simulate", json={"scenario": {"t_end": 10}, "output": {"n_points": 2000}})
+        # the plain-Python integrator over 30 s of model time takes far longer than 10 ms
+        body = {"scenario": {"t_end": 30, "solver": {"method": "LSODA"}}, "output": {"n_points": 2000}}
+        r = c.post("/api/simulate", json=body)
     assert r.status_code == 422
     assert "wall-time budget" in r.json()["detail"][0]["msg"]
 
