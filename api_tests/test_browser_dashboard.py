@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import socket
 import subprocess
@@ -230,6 +231,15 @@ def test_run_fills_plots(page):
     assert 50 < p2_end < 75
     assert "#1" in page.locator("#legend").inner_text()
     assert page.locator("#metrics tbody tr").count() == 1
+    # export: the run as JSON (what the page holds) and as CSV (from the server)
+    with page.expect_download() as dl:
+        page.click("#export-json")
+    body = json.loads(Path(dl.value.path()).read_text())
+    assert len(body["series"]["t"]) == 601 and "metrics" in body
+    with page.expect_download() as dl:
+        page.click("#export-csv")
+    header = Path(dl.value.path()).read_text().splitlines()[0]
+    assert header.startswith("t [s],p2 [Pa]")
     # the time cursor follows the clock
     page.evaluate("setPlaying(false); setTime(1.5)")
     left = page.evaluate("parseFloat(S.plots[0].cur.style.left)")
