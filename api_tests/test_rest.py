@@ -77,6 +77,11 @@ def test_simulate_series_selection_csv_and_mat(http: httpx.Client) -> None:
     lines = csv.text.strip().splitlines()
     assert lines[0] == "t [s],p2 [Pa],theta [rad]" and len(lines) == 52
     assert float(lines[-1].split(",")[1]) == pytest.approx(body["series"]["p2"][-1])
+    nd = http.post("/api/simulate", params={"format": "ndjson"}, json=req)
+    assert nd.status_code == 200 and nd.headers["content-type"].startswith("application/x-ndjson")
+    samples = [json.loads(line) for line in nd.text.splitlines()]
+    assert len(samples) == 51 and samples[-1]["p2"] == body["series"]["p2"][-1]
+    assert set(samples[0]) == {"t", "p2", "theta"}
     mat = http.post("/api/simulate", params={"format": "mat"}, json=req)
     assert mat.status_code == 200
     data = loadmat(io.BytesIO(mat.content))

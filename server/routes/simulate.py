@@ -77,8 +77,8 @@ def _columns(chunk: dict[str, Any], names: list[str] | None) -> dict[str, Any]:
     responses={
         **ERRORS,
         200: {
-            "content": {"text/csv": {}, "application/x-matlab-data": {}},
-            "description": "The series, units and metrics (JSON), or a CSV / .mat download.",
+            "content": {"text/csv": {}, "application/x-matlab-data": {}, "application/x-ndjson": {}},
+            "description": "The series, units and metrics (JSON), or a CSV / .mat / NDJSON download.",
         },
     },
     summary="Run one simulation",
@@ -87,11 +87,14 @@ def simulate_route(
     req: SimulateRequest,
     settings: SettingsDep,
     limiter: LimiterDep,
-    format: Annotated[Literal["json", "csv", "mat"], Query(description="json, csv or mat")] = "json",
+    format: Annotated[
+        Literal["json", "csv", "mat", "ndjson"], Query(description="json, csv, mat or ndjson")
+    ] = "json",
 ) -> Response:
     """Simulate and return the series (SI), their units and display units, and the step metrics
     of p2, y and theta. ``?format=csv`` gives one column per series with units in the header;
-    ``?format=mat`` a MATLAB file with one variable per series and a ``metrics`` struct."""
+    ``?format=mat`` a MATLAB file with one variable per series and a ``metrics`` struct;
+    ``?format=ndjson`` one JSON object per sample (``{"t": ..., "p2": ...}``), SI."""
     prep = prepare(req, settings)
     with limiter.run():
         r = Simulation(prep.params, prep.scenario, **prep.grid).result()
@@ -101,6 +104,17 @@ def simulate_route(
         return JSONResponse(body)
     names = list(r.series) if prep.series is None else [s for s in prep.series if s != "t"]
     cols = {"t": r.t, **{k: r.series[k] for k in names}}
+    if format == "ndjson":
+        names_t = list(cols)
+        lists = [np.asarray(cols[k]).tolist() for k in names_t]
+        lines = (
+            json.dumps(jsonable(dict(zip(names_t, row, strict=True)))) for row in zip(*lists, strict=True)
+        )
+        return Response(
+            "\n".join(lines) + "\n",
+            media_type="application/x-ndjson",
+            headers={"Content-Disposition": 'attachment; filename="simulation.ndjson"'},
+        )
     if format == "csv":
         return Response(
             series_csv(cols, r.units),
