@@ -198,3 +198,18 @@ def test_advance_in_ticks_follows_simulate():
     assert abs(x[0] - r["p2"][-1]) <= 50.0
     assert math.degrees(abs(float(ctx.theta(x[1])) - r["theta"][-1])) <= 0.02
     assert [e["event"] for e in events] == [e["event"] for e in r.events]
+
+
+@pytest.mark.parametrize("p", [*PRESETS, ServoParams(d1="0.25 mm", d2="0.175 mm"), ServoParams(p1="300 kPa")])
+def test_context_tables_equal_the_component_functions(p):
+    from model.actuator import holding_pressure
+    from model.linkage import y_of_theta
+    from model.system import feedforward_current
+
+    ctx = make_context(p, Scenario(kind="current_step", current="10 mA"))
+    th = ctx.theta_grid
+    np.testing.assert_allclose(ctx.y_grid, y_of_theta(th, p), rtol=1e-12, atol=1e-15)
+    raw = feedforward_current(th, p)
+    p_lo = static_pressure(gap(0.0, p), p)
+    want = np.where(np.isnan(raw), np.where(holding_pressure(th, p) <= p_lo, 0.0, p.i_max), raw)
+    np.testing.assert_allclose(ctx.iff_grid, want, rtol=1e-12, atol=1e-15)
