@@ -219,6 +219,10 @@ def test_scene_connects_and_draws(page):
     changed = np.count_nonzero(np.abs(a - b).sum(axis=-1) > 40)
     assert changed > 2000, f"only {changed} pixels changed while the run played"
     _shot(page, "1-scene-playing")
+    # from here on, runs play once and quickly: software WebGL is costly on a shared machine
+    page.evaluate("setPlaying(false)")
+    page.uncheck("#loop")
+    page.select_option("#speed", "2")
 
 
 def test_run_fills_plots(page):
@@ -313,6 +317,8 @@ def test_demo_advances(page):
     _dismiss_notice(page)
     page.evaluate("window.scrollTo(0, 0)")
     page.screenshot(path=str(SCREENSHOT))
+    page.evaluate("setPlaying(false)")
+    page.select_option("#speed", "2")
     assert not page.errors, page.errors  # type: ignore[attr-defined]
 
 
