@@ -82,29 +82,40 @@ def bench_single(args: argparse.Namespace) -> None:
             counter[0] += 1
             simulate(ServoParams(Fc=8.25 + 1e-9 * counter[0]), sc)
 
-        tb = statistics.median(_timeit(baseline, 15, 10.0))
-        tf = statistics.median(_timeit(lambda sc=sc: simulate(p, sc), 200, 5.0))
-        tbi = statistics.median(_timeit(base_integ, 15, 10.0))
-        tfi = statistics.median(_timeit(fast_integ, 200, 5.0))
-        tfr = statistics.median(_timeit(fresh, 50, 5.0))
-        ok = "met" if tb / tf >= 20 else "NOT met"
-        row(
-            f"{kind}: simulate(), warm",
-            f"{tf * 1e3:.2f} ms",
-            f"{tb * 1e3:.1f} ms",
-            f"{tb / tf:.1f}x",
-            f"{ok} (>= 20x)",
-        )
-        row(
-            f"{kind}: integration only", f"{tfi * 1e3:.2f} ms", f"{tbi * 1e3:.1f} ms", f"{tbi / tfi:.1f}x", ""
-        )
-        row(
-            f"{kind}: simulate(), new parameters (tables built)",
-            f"{tfr * 1e3:.2f} ms",
-            f"{tb * 1e3:.1f} ms",
-            f"{tb / tfr:.1f}x",
-            "",
-        )
+        # interleaved, so that both sides see the same load from the other processes
+        tb, tf, tbi, tfi, tfr = [], [], [], [], []
+        for f in (baseline, base_integ, fast_integ, fresh, lambda sc=sc: simulate(p, sc)):
+            f()
+        t_stop = time.perf_counter() + args.single_seconds
+        while time.perf_counter() < t_stop or len(tb) < 3:
+            tb += _timeit1(baseline, 1)
+            tbi += _timeit1(base_integ, 1)
+            tf += _timeit1(lambda sc=sc: simulate(p, sc), 10)
+            tfi += _timeit1(fast_integ, 10)
+            tfr += _timeit1(fresh, 10)
+        for label, fast, base in (
+            ("simulate(), warm", tf, tb),
+            ("integration only", tfi, tbi),
+            ("simulate(), new parameters (tables built)", tfr, tb),
+        ):
+            f_med, b_med = statistics.median(fast), statistics.median(base)
+            ratio = b_med / f_med
+            best = min(base) / min(fast)
+            verdict = ""
+            if label == "simulate(), warm":
+                verdict = f"{'met' if ratio >= 20 else 'NOT met'} (>= 20x); best-of: {best:.1f}x"
+            row(
+                f"{kind}: {label}", f"{f_med * 1e3:.2f} ms", f"{b_med * 1e3:.1f} ms", f"{ratio:.1f}x", verdict
+            )
+
+
+def _timeit1(f: Callable[[], Any], n: int) -> list[float]:
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        f()
+        out.append(time.perf_counter() - t0)
+    return out
 
 
 # --- a 1,000-case sweep -------------------------------------------------------------------------
@@ -268,9 +279,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="10,000 Monte Carlo cases, shorter server loads")
     ap.add_argument("--mc-cases", type=int, default=None, help="Monte Carlo cases (default 100,000)")
     ap.add_argument("--only", default="single,sweep,dask,server", help="comma-separated sections")
+    ap.add_argument("--single-seconds", type=float, default=None, help="time spent on each single figure")
     args = ap.parse_args(argv)
     if args.mc_cases is None:
         args.mc_cases = 10_000 if args.quick else 100_000
+    if args.single_seconds is None:
+        args.single_seconds = 4.0 if args.quick else 12.0
     import numba
     import scipy
 

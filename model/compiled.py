@@ -27,6 +27,7 @@ writes the machine code next to this file (or to ``NUMBA_CACHE_DIR``); later pro
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -764,10 +765,13 @@ def pack_params(p) -> np.ndarray:  # type: ignore[no-untyped-def]
     return P
 
 
+_pack_params_cached = functools.lru_cache(maxsize=256)(pack_params)
+
+
 def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
     """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
     sc = ctx.sc
-    P = pack_params(ctx.p)
+    P = _pack_params_cached(ctx.p).copy()
     vals = {
         I_TARGET: sc.target, I_CURRENT: math.nan if sc.current is None else sc.current,
         I_I0: sc.initial_current, I_TSTEP: sc.t_step, I_KP: sc.controller.kp, I_KI: sc.controller.ki,

@@ -118,6 +118,11 @@ def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     return theta_grid, y_grid, iff, p_lo
 
 
+@lru_cache(maxsize=1024)
+def _ff_target(p: ServoParams, target: float) -> float:
+    return float(feedforward_current(target, p))
+
+
 def make_context(p: ServoParams, sc: Scenario) -> Context:
     """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
     try:
@@ -126,7 +131,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
         raise ModelError(str(exc)) from None
     i_target = float("nan")
     if sc.kind in ("feedforward_step", "angle_step"):
-        i_target = float(feedforward_current(sc.target, p))
+        i_target = _ff_target(p, float(sc.target))
         if np.isnan(i_target):
             p_hold = float(holding_pressure(sc.target, p))
             p_hi = float(static_pressure(gap(p.i_max, p), p))
