@@ -8,6 +8,7 @@ lifespan starts the job runner (which resumes unfinished jobs) and enters the da
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -107,6 +108,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner = JobRunner(settings)
         app.state.jobs = runner
         runner.start()
+        # load (or compile and cache) the model's compiled code in the background, so that the
+        # first request does not pay for it and start-up is not held up
+        threading.Thread(target=_warm_up, name="apu-servo-warm-up", daemon=True).start()
         try:
             with dashboard.running(app, settings):
                 yield
@@ -142,6 +146,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     return app
+
+
+def _warm_up() -> None:
+    try:
+        from model.system import warm_up
+    except ImportError:  # a model without a compiled path
+        return
+    try:
+        warm_up()
+    except Exception:  # never fatal: the first request compiles instead
+        log.exception("warming up the model failed")
 
 
 def _version() -> str:

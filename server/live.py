@@ -1,11 +1,13 @@
 """The live session behind ``WS /api/live``: the model advanced in real time (or scaled).
 
 The server owns the clock. At ``settings.live_rate_hz`` it applies the messages received since the
-last tick, integrates the model's own right-hand side (:func:`model.system.rhs` with a
-:class:`model.system.Context`) over the wall time that passed times the speed, with scipy's LSODA
-and the same end-stop events as :func:`model.simulate`, and sends the state. Each tick runs in a
-worker thread, never on the event loop; only the ticker touches the session, so messages are
-queued and need no lock. When the client goes away both tasks end and nothing keeps running.
+last tick, advances the model over the wall time that passed times the speed, and sends the
+state. The step is :func:`model.system.advance`, the compiled integrator of :func:`model.simulate`
+stepping the hybrid state (end stops included) over the tick, about 30 us a tick; where the
+compiled path is not available it is the model's right-hand side (:func:`model.system.rhs` with a
+:class:`model.system.Context`) under scipy's LSODA with the same end-stop events (a few ms).
+Each tick runs in a worker thread, never on the event loop; only the ticker touches the session,
+so messages are queued and need no lock. When the client goes away both tasks end and nothing keeps running.
 
 Client messages (JSON objects with a ``type``)::
 
@@ -51,6 +53,11 @@ from model.system import (
 )
 from model.units import UnitError, to_si
 
+try:  # the compiled stepping of a hybrid state (model.system.advance), where the model has it
+    from model.system import advance as _compiled_advance
+except ImportError:  # pragma: no cover
+    _compiled_advance = None
+
 from .settings import Settings
 from .validation import complete, error_item
 
@@ -70,7 +77,11 @@ def _err(loc: list[Any], msg: str, input: Any = None, type: str = "value_error")
 class LiveSession:
     """The model's state advanced by :meth:`advance`; inputs changed by :meth:`apply`."""
 
-    def __init__(self, preset: str = "paper", speed: float = 1.0, setpoint: float = 45 * DEG) -> None:
+    def __init__(
+        self, preset: str = "paper", speed: float = 1.0, setpoint: float = 45 * DEG, method: str = "compiled"
+    ) -> None:
+        self.method = method if _compiled_advance is not None else "LSODA"
+        self.h: float | None = None  # the compiled integrator's step, carried from tick to tick
         self.params = ServoParams.preset(preset)
         self.mode = "closed_loop"
         self.setpoint = setpoint
@@ -90,8 +101,10 @@ class LiveSession:
     def _retarget(self) -> None:
         """A new setpoint, current or mode: the context's tables stay, its scenario changes."""
         self.ctx = replace(self.ctx, sc=self._scenario())
+        self.h = None
 
     def reset(self) -> None:
+        self.h = None
         self.t = 0.0
         self.x = initial_state(self.ctx)
         self.seg = _mode_at_rest(self.x, self.ctx)
@@ -146,7 +159,7 @@ class LiveSession:
                 raise LiveError(items) from None
             except (ModelError, ValueError) as exc:
                 raise _err(["message", "values"], str(exc), values, "model_error") from None
-            self.params, self.ctx = new, ctx
+            self.params, self.ctx, self.h = new, ctx, None
             self.x[1] = min(max(self.x[1], 0.0), ctx.stroke)
             if self.x[1] in (0.0, ctx.stroke):
                 self.x[2] = 0.0
@@ -209,6 +222,13 @@ class LiveSession:
             return
         ctx: Context = self.ctx
         t_end = self.t + dt
+        if self.method == "compiled":
+            assert _compiled_advance is not None
+            self.x, self.seg, _events_seen, self.h = _compiled_advance(
+                ctx, self.x, self.seg, self.t, t_end, self.h
+            )
+            self.t = t_end
+            return
         for _ in range(50):
             if self.t >= t_end:
                 break
