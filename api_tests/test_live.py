@@ -131,3 +131,18 @@ def test_work_stops_when_the_client_goes_away(live_server: ThreadServer) -> None
             break
         time.sleep(0.05)
     assert httpx.get(live_server.url + "/api/health").json()["live_sessions"] == 0
+
+
+def test_compiled_step_matches_lsoda_on_the_rhs() -> None:
+    """The live step (the model's compiled advance) and LSODA on the model's rhs agree."""
+    from server.live import LiveSession
+
+    fast, ref = LiveSession(method="compiled"), LiveSession(method="LSODA")
+    for k in range(90):
+        msgs = [{"type": "setpoint", "value": "70 deg"}] if k == 30 else []
+        fast.tick(msgs, 1 / 30)
+        ref.tick(msgs, 1 / 30)
+    a, b = fast.state(), ref.state()
+    assert a["t"] == pytest.approx(b["t"])
+    assert a["theta"] == pytest.approx(b["theta"], abs=1e-5)
+    assert a["p2"] == pytest.approx(b["p2"], rel=1e-5)
