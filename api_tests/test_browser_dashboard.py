@@ -157,7 +157,8 @@ def _dismiss_notice(page) -> None:
     close = page.frame_locator("#scene").locator(".mantine-Notification-closeButton")
     with contextlib.suppress(Exception):
         for _ in range(close.count()):
-            close.first.click(timeout=3000)
+            # a DOM click: the notice keeps moving ("not stable") while the scene renders
+            close.first.evaluate("b => b.click()")
 
 
 def _scene_pixels(page):
@@ -310,7 +311,8 @@ def test_demo_advances(page):
     _shot(page, "5-demo")
     # the README's screenshot: the dashboard mid-animation (the smaller orifice's plate on its way
     # open, the first step's run kept beside it)
-    page.select_option("#speed", "0.25")
+    page.select_option("#speed", "0.1")
+    _dismiss_notice(page)
     page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
     page.wait_for_function("S.t > 0.42")
     SCREENSHOT.parent.mkdir(exist_ok=True)
