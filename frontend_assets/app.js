@@ -517,6 +517,7 @@ function startLive() {
         p.u.setData(d);
       }
       $("#live-readout").textContent = `t ${m.t.toFixed(2)} s  theta ${(m.theta / DEG).toFixed(1)} deg  p2 ${((m.p2 - p0) / 1e3).toFixed(1)} kPa g  i ${(m.current * 1e3).toFixed(1)} mA`;
+      $("#clock").textContent = `live t = ${m.t.toFixed(2)} s   theta ${(m.theta / DEG).toFixed(1)} deg   p2 ${((m.p2 - p0) / 1e3).toFixed(1)} kPa g   y ${(m.y * 1e3).toFixed(1)} mm`;
     }
   };
   ws.onclose = (ev) => {
@@ -527,7 +528,7 @@ function stopLive() {
   if (!S.live) return;
   const ws = S.live; S.live = null; ws.close(1000);
   $("#live-toggle").textContent = "Start live";
-  drawPlots(); if (S.run) sendRun();
+  drawPlots(); if (S.run) { sendRun(); setTime(S.t); }
 }
 
 // --- studies --------------------------------------------------------------------------------------
