@@ -186,9 +186,10 @@ def test_job_survives_a_killed_server(tmp_path: Path) -> None:
     body = {
         "kind": "sweep",
         "vary": {"d1": [f"{0.6 + 0.03 * k:.2f} mm" for k in range(n)]},
-        "scenario": {**SC, "t_end": 1.0},
+        # the plain-Python integrator, two cases per task: the job lasts long enough to be cut
+        "scenario": {**SC, "t_end": 1.0, "solver": {"method": "LSODA"}},
     }
-    srv = ProcessServer(tmp_path).start()
+    srv = ProcessServer(tmp_path, APU_SERVO_JOB_BATCH_CASES="2").start()
     try:
         job_id = httpx.post(srv.url + "/api/jobs", json=body, timeout=30).json()["id"]
         for _ in range(1200):
@@ -201,7 +202,7 @@ def test_job_survives_a_killed_server(tmp_path: Path) -> None:
         srv.kill()
     finally:
         srv.stop()
-    srv2 = ProcessServer(tmp_path).start()
+    srv2 = ProcessServer(tmp_path, APU_SERVO_JOB_BATCH_CASES="2").start()
     try:
         j = wait_job(httpx.Client(base_url=srv2.url, timeout=30), job_id)
         assert j["state"] == "done" and j["progress"] == {"done": n, "total": n, "failed": 0}
@@ -226,7 +227,7 @@ def test_job_on_a_dask_cluster(tmp_path: Path) -> None:
         processes=False,
         protocol="tcp://",
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # loopback only, any free port
     ) as cluster:
         settings = make_settings(tmp_path, dask_scheduler=cluster.scheduler_address)
         with TestClient(create_app(settings)) as c:
@@ -240,4 +241,4 @@ def test_job_on_a_dask_cluster(tmp_path: Path) -> None:
             j = wait_job(c, job_id)
             rows = c.get(f"/api/jobs/{job_id}/results").json()["rows"]
         assert j["state"] == "done" and [r["case"] for r in rows] == [0, 1, 2] and all(r["ok"] for r in rows)
-        assert "run_case" in cluster.scheduler.task_prefixes  # the cases ran on the cluster
+        assert "run_cases" in cluster.scheduler.task_prefixes  # the cases ran on the cluster

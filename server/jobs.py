@@ -15,7 +15,9 @@ Execution
 One runner thread takes jobs in submission order and keeps a bounded number of cases in flight
 on the executor: a ``ProcessPoolExecutor`` (spawned processes: the server has threads, so no
 fork) by default, or a ``distributed.Client`` when ``APU_SERVO_DASK_SCHEDULER`` is set. Cases
-are the picklable tasks of :func:`model.sweeps.run_case`. A broken local pool (a worker killed)
+go to the workers in batches (:func:`model.batch.run_cases`: a case costs about a millisecond on
+the compiled path, so one task per case would be mostly overhead); each batch's rows are written
+in one transaction, still one row per case. A broken local pool (a worker killed)
 is rebuilt and the unfinished cases are submitted again; Dask retries a case whose worker died.
 The runner never touches the event loop: routes read the database.
 """
@@ -38,7 +40,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from model.sweeps import run_case
+from model.batch import run_cases
 
 from .serialize import jsonable
 from .settings import Settings
@@ -185,19 +187,25 @@ class JobStore:
 
     def record(self, job_id: str, idx: int, row: dict[str, Any]) -> bool:
         """Write a case's row once; returns False if it was already there."""
-        ok = bool(row.get("ok"))
+        return self.record_many(job_id, [(idx, row)]) == 1
+
+    def record_many(self, job_id: str, rows: list[tuple[int, dict[str, Any]]]) -> int:
+        """Write the rows of several cases in one transaction, each once; returns how many were new."""
+        new = failed = 0
         with self.transaction() as db:
-            cur = db.execute(
-                "INSERT OR IGNORE INTO results (job_id, idx, ok, row) VALUES (?, ?, ?, ?)",
-                (job_id, idx, int(ok), json.dumps(jsonable(row))),
-            )
-            if cur.rowcount != 1:
-                return False
+            for idx, row in rows:
+                ok = bool(row.get("ok"))
+                cur = db.execute(
+                    "INSERT OR IGNORE INTO results (job_id, idx, ok, row) VALUES (?, ?, ?, ?)",
+                    (job_id, idx, int(ok), json.dumps(jsonable(row))),
+                )
+                if cur.rowcount == 1:
+                    new += 1
+                    failed += int(not ok)
             db.execute(
-                "UPDATE jobs SET done = done + 1, failed = failed + ? WHERE id = ?",
-                (int(not ok), job_id),
+                "UPDATE jobs SET done = done + ?, failed = failed + ? WHERE id = ?", (new, failed, job_id)
             )
-        return True
+        return new
 
     def rows(self, job_id: str, with_series: bool = False) -> list[dict[str, Any]]:
         with self._connect() as db:
@@ -242,8 +250,8 @@ class _LocalPool:
             )
         return self.pool
 
-    def submit(self, task: Any) -> Future[Any]:
-        return self.get().submit(run_case, task)
+    def submit(self, *args: Any) -> Future[Any]:
+        return self.get().submit(run_cases, *args)
 
     def broken(self) -> None:
         self.close()
@@ -274,8 +282,8 @@ class _DaskPool:
 
         self.client = Client(address, set_as_default=False, timeout=30)
 
-    def submit(self, task: Any) -> Any:
-        return self.client.submit(run_case, task, pure=False, retries=3)
+    def submit(self, *args: Any) -> Any:
+        return self.client.submit(run_cases, *args, pure=False, retries=3)
 
     def broken(self) -> None:
         pass
@@ -389,8 +397,9 @@ class JobRunner:
         )
         pool = self._executor()
         window = max(2, 2 * pool.slots)
-        inflight: dict[Any, int] = {}
-        queue = list(reversed(pending))
+        size = self.settings.job_batch_cases or max(1, min(256, len(pending) // (4 * pool.slots)))
+        inflight: dict[Any, list[int]] = {}
+        queue = [pending[a : a + size] for a in range(0, len(pending), size)][::-1]
         while queue or inflight:
             if self._stop.is_set():
                 for f in inflight:
@@ -401,22 +410,24 @@ class JobRunner:
                     f.cancel()
                 return
             while queue and len(inflight) < window:
-                i = queue.pop()
-                inflight[pool.submit((base, job["cases"][i], scen, hold, ws))] = i
+                idx = queue.pop()
+                inflight[pool.submit(base, [job["cases"][i] for i in idx], scen, hold, ws)] = idx
             done, _ = _wait_any(set(inflight), timeout=0.5)
             for f in done:
-                i = inflight.pop(f)
+                idx = inflight.pop(f)
                 try:
-                    row = f.result()
+                    rows = f.result()
                 except BrokenProcessPool:
-                    # a worker died: rebuild the pool and run every unfinished case again
+                    # a worker died: rebuild the pool and run every unfinished batch again
                     pool.broken()
                     queue.extend(inflight.values())
-                    queue.append(i)
+                    queue.append(idx)
                     inflight.clear()
                     break
                 except Exception as exc:
-                    row = {**job["cases"][i], "ok": False, "error": f"{type(exc).__name__}: {exc}"}
-                row["case"] = i
-                self.store.record(job_id, i, row)
+                    err = f"{type(exc).__name__}: {exc}"
+                    rows = [{**job["cases"][i], "ok": False, "error": err} for i in idx]
+                for i, row in zip(idx, rows, strict=True):
+                    row["case"] = i
+                self.store.record_many(job_id, list(zip(idx, rows, strict=True)))
         self.store.set_state(job_id, "done")

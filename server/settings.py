@@ -26,6 +26,8 @@ class Settings(BaseSettings):
     dask_scheduler: str | None = Field(None, description="tcp://host:port of a Dask scheduler; "
                                        "local process pool when unset.")
     job_workers: int = Field(2, ge=1, le=256, description="Processes of the local job pool.")
+    job_batch_cases: int = Field(0, ge=0, le=10_000, description="Cases per worker task "
+                                 "(0 = automatic: about four tasks per worker, at most 256 cases).")
     cors_origins: list[str] = Field(default_factory=list,
                                     description="Origins allowed by CORS (none: CORS off).")
     allowed_origins: list[str] = Field(default_factory=list,
