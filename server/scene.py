@@ -159,7 +159,7 @@ class ClientScene:
         self.session = session
         self.geom = geom
         self.drawn_version = -1
-        self.drawn_view: View | None = None
+        self.geom_version = -1  # which of the session's geometries the nodes show
         self._build_gui()
         self._build_scene()
 
@@ -730,13 +730,13 @@ class SceneHub:
         for client, sid in pending:
             s = self.session(sid)
             with s.lock:
-                geom = Geometry.of(s.params)
+                geom, gv = Geometry.of(s.params), s.geom_version
             try:
                 cs = ClientScene(client, geom, s)
             except Exception:
                 log.exception("scene: building a client's scene failed")
                 continue
-            cs.geom_version = s.geom_version  # type: ignore[attr-defined]
+            cs.geom_version = gv  # newer parameters since then: the render loop rebuilds
             with s.lock:
                 s.clients[client.client_id] = cs
                 listeners = list(s.listeners)
@@ -771,10 +771,10 @@ class SceneHub:
                 s.view.reset_camera = False
                 params = s.params
             for cs in clients:
-                if getattr(cs, "geom_version", -1) != gv:
+                if cs.geom_version != gv:
                     cs.geom = Geometry.of(params)
                     cs._build_scene()
-                    cs.geom_version = gv  # type: ignore[attr-defined]
+                    cs.geom_version = gv
                     cs.drawn_version = -1
                 if cs.drawn_version == version and not view.reset_camera:
                     continue
