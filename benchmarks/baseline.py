@@ -121,9 +121,32 @@ def check_against_model(ctx: Context) -> float:
     return worst
 
 
-def run_baseline(ctx: Context, t_eval: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+class CompiledRhsModel(PlainModel):
+    """The same, with the rhs of the compiled path (numba) called from Python: what a library
+    integrator (scipy's LSODA) gives with a compiled right-hand side but Python between steps."""
+
+    def __init__(self, ctx: Context) -> None:
+        from model import compiled
+
+        super().__init__(ctx)
+        self._c = compiled
+        self._P, self._tm, self._vl = compiled.pack(ctx)
+        self._out = np.empty(5)
+
+    def rhs(self, t: float, x: Any, mode: int) -> Any:
+        c = self.ctx
+        xx = np.asarray(x, dtype=float)
+        self._c.rhs_into(
+            t, xx, mode, self._P, c.theta_grid, c.y_grid, c.iff_grid, self._tm, self._vl, self._out
+        )
+        return self._out.copy()
+
+
+def run_baseline(
+    ctx: Context, t_eval: np.ndarray, model: type[PlainModel] = PlainModel
+) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
     """Integrate like :mod:`model.system`: LSODA in segments split by terminal end-stop events."""
-    m = PlainModel(ctx)
+    m = model(ctx)
     sv = ctx.sc.solver
     atol = [sv.atol[s] for s in STATES]
     x = initial_state(ctx)

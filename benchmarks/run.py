@@ -54,7 +54,7 @@ def bench_single(args: argparse.Namespace) -> None:
     from model.results import METRIC_SERIES
     from model.system import Context, integrate_iter_compiled, make_context, series_of, time_grid
 
-    from .baseline import check_against_model, run_baseline
+    from .baseline import CompiledRhsModel, check_against_model, run_baseline
 
     print("\n[single] paper preset, 3 s, rtol 1e-6, atol 1 Pa / 1e-7 m / 1e-6 m/s (median of repeats)")
     p = ServoParams()
@@ -73,6 +73,9 @@ def bench_single(args: argparse.Namespace) -> None:
         def base_integ(ctx: Context = ctx, grid: np.ndarray = grid) -> None:
             run_baseline(ctx, grid)
 
+        def lib_integ(ctx: Context = ctx, grid: np.ndarray = grid) -> None:
+            run_baseline(ctx, grid, CompiledRhsModel)
+
         def fast_integ(ctx: Context = ctx, grid: np.ndarray = grid) -> None:
             for _ in integrate_iter_compiled(ctx, grid, [], {}, chunk=len(grid)):
                 pass
@@ -83,8 +86,8 @@ def bench_single(args: argparse.Namespace) -> None:
             simulate(ServoParams(Fc=8.25 + 1e-9 * counter[0]), sc)
 
         # interleaved, so that both sides see the same load from the other processes
-        tb, tf, tbi, tfi, tfr = [], [], [], [], []
-        for f in (baseline, base_integ, fast_integ, fresh, lambda sc=sc: simulate(p, sc)):
+        tb, tf, tbi, tfi, tfr, tli = [], [], [], [], [], []
+        for f in (baseline, base_integ, fast_integ, fresh, lib_integ, lambda sc=sc: simulate(p, sc)):
             f()
         t_stop = time.perf_counter() + args.single_seconds
         while time.perf_counter() < t_stop or len(tb) < 3:
@@ -93,10 +96,12 @@ def bench_single(args: argparse.Namespace) -> None:
             tf += _timeit1(lambda sc=sc: simulate(p, sc), 10)
             tfi += _timeit1(fast_integ, 10)
             tfr += _timeit1(fresh, 10)
+            tli += _timeit1(lib_integ, 2)
         for label, fast, base in (
             ("simulate(), warm", tf, tb),
             ("integration only", tfi, tbi),
             ("simulate(), new parameters (tables built)", tfr, tb),
+            ("library: scipy LSODA over the compiled rhs", tli, tbi),
         ):
             f_med, b_med = statistics.median(fast), statistics.median(base)
             ratio = b_med / f_med

@@ -134,7 +134,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
         i_target = _ff_target(p, float(sc.target))
         if np.isnan(i_target):
             p_hold = float(holding_pressure(sc.target, p))
-            p_hi = float(static_pressure(gap(p.i_max, p), p))
+            p_hi = float(compiled.static_pressure(float(gap(p.i_max, p)), compiled.pack_params(p)))
             tdeg = np.rad2deg(sc.target)
             raise ModelError(
                 f"target = {tdeg:g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA: it needs "

@@ -175,11 +175,20 @@ def test_batch_rows_equal_run_case_rows():
     from model.sweeps import run_case
 
     base, sc = ServoParams(), Scenario(kind="feedforward_step", target="80 deg", t_end=1.0)
-    cases = [{"d1": 0.75e-3}, {"V": 25e-6}, {"d1": 0.1e-3}]  # the last cannot reach 80 deg
-    rows = run_cases(base.model_dump(), cases, sc.model_dump(), ("n",))
-    for case, row in zip(cases, rows, strict=True):
-        assert row == run_case((base.model_dump(), case, sc.model_dump(), ("n",), False))
-    assert [r["ok"] for r in rows] == [True, True, False]
+    # the third cannot reach 80 deg, the fourth is out of range, the fifth gives d2 out of range
+    cases = [
+        {"d1": 0.75e-3},
+        {"V": 25e-6, "T2": 400.0},
+        {"d1": 0.1e-3},
+        {"V": 1.0},
+        {"d1": 4e-3},
+        {"V": "75 mL"},
+    ]
+    for hold in ((), ("n",)):
+        rows = run_cases(base.model_dump(), cases, sc.model_dump(), hold)
+        for case, row in zip(cases, rows, strict=True):
+            assert row == run_case((base.model_dump(), case, sc.model_dump(), hold, False))
+    assert [r["ok"] for r in rows] == [True, True, False, False, False, True]
 
 
 def test_advance_in_ticks_follows_simulate():
