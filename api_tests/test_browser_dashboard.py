@@ -251,6 +251,20 @@ def test_run_fills_plots(page):
     assert left > 10
 
 
+def test_scene_buttons_drive_the_page(page):
+    """The scene's own Playback buttons (viser GUI, in the iframe) reach the page's clock."""
+    frame = page.frame_locator("#scene")
+    frame.locator("text=Playback").first.evaluate("e => e.click()")
+    pause = frame.get_by_role("button", name="Pause")
+    pause.wait_for()
+    page.evaluate("setPlaying(true)")
+    pause.evaluate("b => b.click()")
+    page.wait_for_function("S.playing === false")
+    frame.get_by_role("button", name="Play", exact=True).evaluate("b => b.click()")
+    page.wait_for_function("S.playing === true")
+    page.evaluate("setPlaying(false)")
+
+
 def test_parameter_change_reruns(page):
     n = _run_count(page)
     before = page.locator("#metrics tbody tr").first.inner_text()
