@@ -148,6 +148,53 @@ function buildPanel() {
   setPreset("paper");
 }
 
+/** The controller's gains, from the scenario schema's Controller definition (display units). */
+function controllerDefs() {
+  const defs = (S.meta.scenario_schema && S.meta.scenario_schema.$defs) || {};
+  const props = (defs.Controller && defs.Controller.properties) || {};
+  return Object.entries(props).map(([name, p]) => ({ name, ...p }));
+}
+function buildController() {
+  const box = $("#ctrl-fields");
+  box.innerHTML = "";
+  for (const d of controllerDefs()) {
+    const row = document.createElement("div"); row.className = "prow"; row.dataset.name = "c." + d.name;
+    row.title = `${d.description || ""}${d.display_range ? ` allowed ${d.display_range[0]} .. ${d.display_range[1]} ${d.display_unit}` : ""}`;
+    let input;
+    if (d.type === "boolean") { input = document.createElement("input"); input.type = "checkbox"; input.checked = !!d.default; }
+    else { input = document.createElement("input"); input.type = "text"; input.value = fmt(toDisplay(d.default, d.display_unit), 4); }
+    input.id = "c-" + d.name; input.dataset.scenario = d.name; input.dataset.default = d.type === "boolean" ? String(!!d.default) : input.value;
+    input.addEventListener("change", () => { input.classList.remove("bad"); input.classList.toggle("changed", ctrlValue(input) !== input.dataset.default); autoRun(); });
+    row.innerHTML = `<label class="pname" for="c-${d.name}">${d.name}</label>`;
+    row.appendChild(input);
+    const u = document.createElement("span"); u.className = "punit"; u.textContent = d.display_unit || ""; row.appendChild(u);
+    box.appendChild(row);
+  }
+}
+function ctrlValue(el) { return el.type === "checkbox" ? String(el.checked) : el.value.trim(); }
+function controller() {
+  const out = {};
+  for (const d of controllerDefs()) {
+    const el = document.getElementById("c-" + d.name);
+    if (!el || ctrlValue(el) === el.dataset.default) continue;
+    if (el.type === "checkbox") { out[d.name] = el.checked; continue; }
+    if (!Number.isFinite(Number(el.value))) {
+      el.classList.add("bad");
+      throw Object.assign(new Error(`Bad value: controller ${d.name} = "${el.value}" is not a number (${d.display_unit})`), { status: 422 });
+    }
+    out[d.name] = withUnit(el.value, d.display_unit, d.unit);
+  }
+  return out;
+}
+function resetController() {
+  for (const d of controllerDefs()) {
+    const el = document.getElementById("c-" + d.name);
+    if (!el) continue;
+    if (el.type === "checkbox") el.checked = el.dataset.default === "true"; else el.value = el.dataset.default;
+    el.classList.remove("changed", "bad");
+  }
+}
+
 function displayValueOf(r, si) {
   if (r.choices && r.choices.length) return si ?? "";
   if (si === null || si === undefined) return "";
@@ -202,12 +249,15 @@ function scenario() {
   if (!Number.isFinite(sc.t_end)) throw Object.assign(new Error(`Bad value: t_end = "${$("#sc-tend").value}" is not a number of seconds`), { status: 422 });
   if (kind === "current_step") sc.current = `${$("#sc-current").value.trim()} mA`;
   else sc.target = `${$("#sc-target").value.trim()} deg`;
+  const c = kind === "angle_step" ? controller() : {};
+  if (Object.keys(c).length) sc.controller = c;
   return sc;
 }
 function scenarioChanged() {
   const k = $("#sc-kind").value;
   $("#sc-target-row").hidden = k === "current_step";
   $("#sc-current-row").hidden = k !== "current_step";
+  $("#controller").hidden = k !== "angle_step";
 }
 
 // --- share URL ------------------------------------------------------------------------------------
@@ -223,6 +273,10 @@ function shareQuery() {
     const el = document.getElementById("p-" + r.name);
     if (el && el.value !== displayValueOf(r, vals[r.name])) q.set("p." + r.name, el.value);
   }
+  for (const d of controllerDefs()) {
+    const el = document.getElementById("c-" + d.name);
+    if (el && ctrlValue(el) !== el.dataset.default) q.set("c." + d.name, ctrlValue(el));
+  }
   return q;
 }
 function applyQuery(q) {
@@ -232,7 +286,14 @@ function applyQuery(q) {
   if (q.get("current")) $("#sc-current").value = q.get("current");
   if (q.get("t_end")) $("#sc-tend").value = q.get("t_end");
   if (q.get("start")) $("#sc-start").value = q.get("start");
-  for (const [k, v] of q.entries()) if (k.startsWith("p.")) setParam(k.slice(2), v);
+  for (const [k, v] of q.entries()) {
+    if (k.startsWith("p.")) setParam(k.slice(2), v);
+    if (k.startsWith("c.")) {
+      const el = document.getElementById("c-" + k.slice(2));
+      if (el && el.type === "checkbox") el.checked = v === "true"; else if (el) el.value = v;
+      if (el) el.classList.toggle("changed", ctrlValue(el) !== el.dataset.default);
+    }
+  }
   scenarioChanged();
   return [...q.keys()].length > 0;
 }
@@ -244,7 +305,7 @@ function requestBody() {
 function describe(body) {
   const sc = body.scenario;
   const what = sc.kind === "current_step" ? `${sc.kind} ${sc.current}` : `${sc.kind} ${sc.target}`;
-  const ps = Object.entries(body.params).map(([k, v]) => `${k}=${v}`).join(", ");
+  const ps = [...Object.entries(body.params), ...Object.entries(sc.controller || {})].map(([k, v]) => `${k}=${v}`).join(", ");
   return ps ? `${what}, ${ps}` : what;
 }
 async function runNow({ play = true } = {}) {
@@ -642,7 +703,7 @@ const DEMO = [
   { title: "Open to 80 deg", caption: "Closed loop: a PD controller with feed-forward takes the plate from closed to 80 deg. " +
       "Watch the chamber fill (its colour is p2), the piston push the rod l1 and turn the crank l2. " +
       "p2 settles near 62 kPa gauge in about 0.6 s: the paper's response time is this 2 % settling time of p2.",
-    apply() { clearCompare(); setPreset("paper"); setScenario("angle_step", 80, 3); } },
+    apply() { clearCompare(); setPreset("paper"); resetController(); setScenario("angle_step", 80, 3); } },
   { title: "A smaller orifice", caption: "The first run is kept (its colour stays). Now the fixed orifice d1 is 0.5 mm instead of 1 mm: " +
       "less air flows in, the chamber fills more slowly, and the plate needs more than twice as long (see the table). " +
       "The paper: a larger d1 or a smaller V makes the system faster.",
@@ -650,11 +711,11 @@ const DEMO = [
   { title: "Why the open loop snaps past 67 deg", caption: "Open loop, a constant 24 mA. The pressure that holds the plate peaks " +
       "(about 64 kPa gauge near 67 deg) because the aerodynamic load falls faster than the spring stiffens. Past the peak a " +
       "constant pressure cannot hold the plate: it creeps to about 70 deg, then snaps to the 90 deg stop. Holding 80 deg needs the loop.",
-    apply() { clearCompare(); setPreset("paper"); setScenario("current_step", 24, 4); } },
+    apply() { clearCompare(); setPreset("paper"); resetController(); setScenario("current_step", 24, 4); } },
   { title: "When the loop oscillates", caption: "The same controller gains with a chamber of 125 mL instead of 50 mL: the pressure " +
       "lags more, and the loop falls into a limit cycle between about 40 and 90 deg. Stability margins are a real question: " +
       "try V = 75 mL, or change the gains of the controller.",
-    apply() { setPreset("paper"); setParam("V", "125"); setScenario("angle_step", 80, 4); } },
+    apply() { setPreset("paper"); resetController(); setParam("V", "125"); setScenario("angle_step", 80, 4); } },
 ];
 function setScenario(kind, value, tEnd) {
   $("#sc-kind").value = kind;
@@ -697,7 +758,7 @@ async function main() {
     try { await navigator.clipboard.writeText(url); say("Link copied: " + url, "ok"); } catch { say("Share this link: " + url, "ok"); }
   });
   $("#preset").addEventListener("change", () => setPreset($("#preset").value));
-  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); say("Parameters reset to the preset's values."); });
+  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); resetController(); say("Parameters and gains reset to the preset's values."); });
   $("#sc-kind").addEventListener("change", () => { scenarioChanged(); autoRun(); });
   for (const id of ["#sc-target", "#sc-current", "#sc-tend", "#sc-start"]) $(id).addEventListener("change", autoRun);
   $("#param-filter").addEventListener("input", () => {
@@ -720,6 +781,7 @@ async function main() {
     S.meta = await api("/api/params", null, { method: "GET" });
   } catch (e) { say("Cannot load the parameters: " + e.message, "error"); return; }
   buildPanel();
+  buildController();
   scenarioChanged();
   const q = new URLSearchParams(location.search);
   applyQuery(q);
