@@ -400,6 +400,7 @@ class JobRunner:
         size = self.settings.job_batch_cases or max(1, min(256, len(pending) // (4 * pool.slots)))
         inflight: dict[Any, list[int]] = {}
         queue = [pending[a : a + size] for a in range(0, len(pending), size)][::-1]
+        breaks = 0  # pool breaks since the last batch that finished
         while queue or inflight:
             if self._stop.is_set():
                 for f in inflight:
@@ -418,7 +419,12 @@ class JobRunner:
                 try:
                     rows = f.result()
                 except BrokenProcessPool:
-                    # a worker died: rebuild the pool and run every unfinished batch again
+                    # a worker died: rebuild the pool and run every unfinished batch again, but
+                    # not forever (workers that cannot even start would break it every time)
+                    breaks += 1
+                    if breaks > 3:
+                        pool.broken()
+                        raise RuntimeError("the job's worker processes keep dying") from None
                     pool.broken()
                     queue.extend(inflight.values())
                     queue.append(idx)
@@ -427,6 +433,7 @@ class JobRunner:
                 except Exception as exc:
                     err = f"{type(exc).__name__}: {exc}"
                     rows = [{**job["cases"][i], "ok": False, "error": err} for i in idx]
+                breaks = 0
                 for i, row in zip(idx, rows, strict=True):
                     row["case"] = i
                 self.store.record_many(job_id, list(zip(idx, rows, strict=True)))
