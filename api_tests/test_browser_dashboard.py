@@ -6,8 +6,8 @@ the scene's one-time shader compile is paid once. Nothing waits on a clock: ever
 state of the page, with a generous ceiling.
 
 Skips where chromium or Playwright is missing, and fails instead under ``CI=true``.
-Screenshots: ``docs/screenshot.png`` (the dashboard mid-animation, for the README) and the other
-steps under ``test-artifacts/browser/``.
+Screenshots: every step under ``test-artifacts/browser/``; with ``APU_SERVO_UPDATE_SCREENSHOT=1`` the
+dashboard mid-animation also replaces ``docs/screenshot.png`` (the README's).
 """
 
 from __future__ import annotations
@@ -30,7 +30,13 @@ pytestmark = pytest.mark.browser
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = Path("/usr/bin/chromium")
 ARTIFACTS = ROOT / "test-artifacts" / "browser"
-SCREENSHOT = ROOT / "docs" / "screenshot.png"
+# The README's screenshot is rewritten only on request (APU_SERVO_UPDATE_SCREENSHOT=1), so that a
+# test run leaves the tree clean; otherwise it goes with the other artifacts.
+SCREENSHOT = (
+    ROOT / "docs" / "screenshot.png"
+    if os.environ.get("APU_SERVO_UPDATE_SCREENSHOT") == "1"
+    else ARTIFACTS / "screenshot.png"
+)
 CHROME_ARGS = [
     "--no-sandbox",
     "--disable-gpu",
