@@ -327,6 +327,29 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
 
 
 @njit(cache=True)
+def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
+    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint."""
+    x = np.empty(5)
+    tau = P[I_TAUTM]
+    for k in range(t.shape[0]):
+        for i in range(5):
+            x[i] = X[i, k]
+        theta = interp(x[1], y_grid, th_grid)
+        i_cmd, sp, _ = command_at(t[k], x, theta, P, th_grid, iff_grid, times, values)
+        i_coil = x[4] if tau > 0 else i_cmd
+        x1 = gap(i_coil, P)
+        f = load_force(theta, P)
+        out[0, k] = q_in(x[0], P)
+        out[1, k] = q_out(x[0], x1, P)
+        out[2, k] = x1
+        out[3, k] = i_coil
+        out[4, k] = theta
+        out[5, k] = f
+        out[6, k] = f * dy_dtheta(theta, P)  # load_torque = load_force * dy/dtheta
+        out[7, k] = sp
+
+
+@njit(cache=True)
 def net_drive(x, P, th_grid, y_grid):
     """Twin of :func:`model.system._net_drive`."""
     return drive_force(x[0], x[1], interp(x[1], y_grid, th_grid), P)
@@ -566,6 +589,7 @@ def integrate_chunk(
             for i in range(n):
                 fx[i] = (ft[i] - f0[i]) / dt
         accepted = False
+        rejected = False
         while not accepted:
             steps += 1
             if steps >= max_steps:
@@ -644,11 +668,14 @@ def integrate_chunk(
                     facgus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, facgus))
                     fac_new = max(fac_new, facgus)
                     h_new = h / fac_new
+                if rejected:
+                    h_new = min(h_new, h)  # no growth right after a rejection (as RODAS does)
                 S[S_HACC] = h
                 S[S_ERRACC] = max(1e-2, err)
                 J[J_NACC] += 1
                 J[J_NSTEP] += 1
             else:
+                rejected = True
                 J[J_NREJ] += 1
                 if J[J_NACC] == 0:
                     h_new = 0.1 * h  # first step too large: cut hard

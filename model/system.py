@@ -500,6 +500,21 @@ def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarra
     }
 
 
+def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
+    """:func:`series_of` by its compiled twin (the same series, tested against it)."""
+    P, times, values = compiled.pack(ctx)
+    out = np.empty((8, t.size))
+    compiled.series_into(
+        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P,
+        ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out,
+    )  # fmt: skip
+    q1, q2, x1, current, theta, f, m, sp = out
+    return {
+        "p2": X[0], "Q1": q1, "Q2": q2, "gap": x1, "current": current, "y": X[1], "v": X[2],
+        "theta": theta, "F": f, "M": m, "setpoint": sp,
+    }  # fmt: skip
+
+
 class Simulation:
     """One run, consumed chunk by chunk as the integrator advances (for streaming), or whole.
 
@@ -542,8 +557,9 @@ class Simulation:
     def __iter__(self) -> Iterator[dict[str, np.ndarray]]:
         """Yield chunks ``{"t": ..., "p2": ..., ...}`` of every series (SI)."""
         self._started = True
+        series_fn = series_compiled if self._compiled else series_of
         for t, X in self._iter:
-            series = series_of(t, X, self.ctx)
+            series = series_fn(t, X, self.ctx)
             if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
                 raise ModelError("the run produced non-finite values; check the parameters and tolerances")
             self._t.append(t)
@@ -561,7 +577,7 @@ class Simulation:
             self._x.append(X)
         t = np.concatenate(self._t)
         X = np.concatenate(self._x, axis=1)
-        series = series_of(t, X, self.ctx)
+        series = (series_compiled if self._compiled else series_of)(t, X, self.ctx)
         if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
             raise ModelError("the run produced non-finite values; check the parameters and tolerances")
         metrics = {k: step_metrics(t, series[k], t_step=self.scenario.t_step) for k in METRIC_SERIES}

@@ -222,3 +222,26 @@ def test_context_tables_equal_the_component_functions(p):
     p_lo = static_pressure(gap(0.0, p), p)
     want = np.where(np.isnan(raw), np.where(holding_pressure(th, p) <= p_lo, 0.0, p.i_max), raw)
     np.testing.assert_allclose(ctx.iff_grid, want, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("p", PRESETS, ids=["paper", "physical"])
+@pytest.mark.parametrize("sc", SCENARIOS, ids=lambda s: s.kind)
+def test_series_twin(p, sc):
+    from model.system import series_compiled, series_of
+
+    ctx = make_context(p, sc)
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(0, 3, 50))
+    X = np.vstack(
+        [
+            rng.uniform(p.p0, p.p1, 50),
+            rng.uniform(0, ctx.stroke, 50),
+            rng.uniform(-0.2, 0.2, 50),
+            rng.uniform(-0.1, 0.1, 50),
+            rng.uniform(0, 0.05, 50),
+        ]
+    )
+    want, got = series_of(t, X, ctx), series_compiled(t, X, ctx)
+    assert set(got) == set(want)
+    for name in want:
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-9, atol=1e-15, err_msg=name)
