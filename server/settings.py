@@ -42,6 +42,8 @@ class Settings(BaseSettings):
                                      "more are refused with 503.")
     max_body_bytes: int = Field(1_000_000, gt=0, description="Largest request body.")
     run_wall_time: float = Field(20.0, gt=0, description="Wall-time budget of one run (s).")
+    max_stream_wall_time: float = Field(600.0, gt=0, description="Longest a paced stream may play "
+                                        "(t_end / pace, s); a slower pace is refused with 422.")
     live_rate_hz: float = Field(60.0, gt=0, le=240, description="Live-session state rate.")
     max_live_sessions: int = Field(50, gt=0, description="Live sessions at once.")
     max_ws_message_bytes: int = Field(16_384, gt=0, description="Largest websocket message.")

@@ -158,11 +158,23 @@ def _stream_job(
 ) -> StreamJob:
     skip = _resume(last_event_id)
     prep = prepare(req, settings, loc)
+    pace = None if req.pace == "max" else float(req.pace)
+    # a paced stream holds a run slot for t_end / pace of wall time: bound it, or a tiny pace
+    # would keep the slot (and the connection) for ever
+    t_end, most = prep.scenario.t_end, settings.max_stream_wall_time
+    if pace is not None and t_end / pace > most:
+        fail(
+            [*loc, "pace"],
+            f"pace = {pace:g} plays t_end = {t_end:g} s over {t_end / pace:.4g} s of wall time, past "
+            f"the server's limit of {most:g} s; allowed range {t_end / most:.3g} .. 1000 (or 'max')",
+            req.pace,
+            "limit_exceeded",
+            maximum=most,
+        )
     try:
         sim = iter_simulation(prep.params, prep.scenario, **prep.grid)
     except ModelError as exc:
         fail([*loc], str(exc), None, "model_error")
-    pace = None if req.pace == "max" else float(req.pace)
     return StreamJob(prep, sim, pace, req.chunk, skip)
 
 
