@@ -43,32 +43,26 @@ class BodyLimit:
                     declared = 0
                 if declared > self.max_bytes:
                     return await self._reject(send)
+        # Read the body here, counting, before the app sees it: a body past the limit streamed
+        # without a Content-Length must be a 413 too (an error raised from inside the app's
+        # receive would be caught by FastAPI's body parser and become a 400).
+        messages: list[Any] = []
         seen = 0
-        started = False
-
-        class TooLarge(Exception):
-            pass
-
-        async def limited_receive() -> Any:
-            nonlocal seen
+        while True:
             msg = await receive()
-            if msg["type"] == "http.request":
-                seen += len(msg.get("body", b""))
-                if seen > self.max_bytes:
-                    raise TooLarge
-            return msg
+            messages.append(msg)
+            if msg["type"] != "http.request":
+                break
+            seen += len(msg.get("body", b""))
+            if seen > self.max_bytes:
+                return await self._reject(send)
+            if not msg.get("more_body", False):
+                break
 
-        async def tracking_send(msg: Any) -> None:
-            nonlocal started
-            if msg["type"] == "http.response.start":
-                started = True
-            await send(msg)
+        async def replay() -> Any:
+            return messages.pop(0) if messages else await receive()
 
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except TooLarge:
-            if not started:
-                await self._reject(send)
+        await self.app(scope, replay, send)
 
     async def _reject(self, send: Any) -> None:
         import json
