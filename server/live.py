@@ -335,7 +335,10 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
     async def receive() -> None:
         window_start, count = time.monotonic(), 0
         while True:
-            text = await ws.receive_text()
+            frame = await ws.receive()
+            if frame["type"] == "websocket.disconnect":
+                raise WebSocketDisconnect(frame.get("code", 1000))
+            text = frame.get("text")
             now = time.monotonic()
             if now - window_start >= 1.0:
                 window_start, count = now, 0
@@ -351,6 +354,21 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
                                 "this one was dropped",
                                 None,
                                 "rate_limited",
+                            )
+                        ],
+                    }
+                )
+                continue
+            if text is None:  # a binary frame: answered, not fatal to the session
+                await send(
+                    {
+                        "type": "error",
+                        "detail": [
+                            error_item(
+                                ["message"],
+                                "binary frames are not accepted; send JSON text messages",
+                                None,
+                                "message_type",
                             )
                         ],
                     }
