@@ -83,8 +83,12 @@ def origin_allowed(origin: str | None, host: str | None, settings: Settings) -> 
 
 def _asset_path(path: str) -> Path:
     """Resolve ``path`` inside frontend_assets/, refusing anything that leaves it."""
-    target = (ASSETS / path).resolve()
-    if not target.is_relative_to(ASSETS) or not target.is_file():
+    try:
+        target = (ASSETS / path).resolve()
+        found = target.is_relative_to(ASSETS) and target.is_file()
+    except (OSError, ValueError):  # a NUL byte or a name the file system refuses: no such file
+        found = False
+    if not found:
         raise HTTPException(status_code=404, detail="Not Found")
     return target
 
