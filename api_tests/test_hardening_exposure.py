@@ -23,6 +23,8 @@ from server.settings import Settings
 
 from .conftest import ROOT, ThreadServer, make_settings
 
+pytestmark = pytest.mark.hardening
+
 
 def _listening(port: int) -> set[str]:
     """Local addresses (hex, as /proc/net shows them) of the sockets listening on ``port``."""

@@ -25,6 +25,8 @@ from server.app import create_app
 
 from .conftest import ThreadServer, make_settings
 
+pytestmark = pytest.mark.hardening
+
 HEAVY_SC = {"kind": "angle_step", "target": "70 deg", "t_end": 10.0, "solver": {"method": "LSODA"}}
 
 

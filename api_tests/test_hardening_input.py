@@ -23,6 +23,8 @@ from server.app import create_app
 
 from .conftest import ThreadServer, make_settings
 
+pytestmark = pytest.mark.hardening
+
 # Examples per route and per mode. Small on purpose: the tier runs on two shared cores.
 EXAMPLES = 30
 

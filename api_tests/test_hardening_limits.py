@@ -24,6 +24,8 @@ from server.app import create_app
 
 from .conftest import ProcessServer, ThreadServer, make_settings
 
+pytestmark = pytest.mark.hardening
+
 # one case of the plain-Python integrator that takes a while (about 0.2 .. 1 s on a shared core)
 HEAVY_SC = {"kind": "angle_step", "target": "70 deg", "t_end": 10.0, "solver": {"method": "LSODA"}}
 QUICK = {

@@ -10,8 +10,11 @@ from __future__ import annotations
 import asyncio
 
 import httpx
+import pytest
 
 from benchmarks.load_test import OVERLOAD, RATED, local_server, report, run_phase
+
+pytestmark = pytest.mark.hardening
 
 DURATION = 5.0  # seconds per phase: the tier is bounded
 MAX_REQUESTS = 3000
