@@ -205,16 +205,40 @@ async def _live_client(ws_url: str, budget: Budget, t: Tally) -> None:
         t.errors.append(f"live: {type(exc).__name__}: {exc}")
 
 
-async def _health_poller(c: httpx.AsyncClient, budget: Budget, t: Tally) -> None:
-    while not budget.over:
+# The health probe runs in its own process: in the load generator's event loop its latency would
+# mostly measure the generator itself (dozens of clients parsing large JSON answers).
+_PROBE = """
+import json, sys, time, httpx
+url, duration = sys.argv[1], float(sys.argv[2])
+lat, codes, errors = [], [], []
+end = time.monotonic() + duration
+with httpx.Client(base_url=url, timeout=10) as c:
+    while time.monotonic() < end:
         t0 = time.perf_counter()
         try:
-            r = await c.get("/api/health", timeout=10)
-            t.latencies.append(time.perf_counter() - t0)
-            _classify(t, r.status_code, False)
+            codes.append(c.get("/api/health").status_code)
+            lat.append(time.perf_counter() - t0)
         except httpx.HTTPError as exc:
-            t.errors.append(f"health: {type(exc).__name__}: {exc}")
-        await asyncio.sleep(0.1)
+            errors.append(f"{type(exc).__name__}: {exc}")
+        time.sleep(0.1)
+print(json.dumps({"lat": lat, "codes": codes, "errors": errors}))
+"""
+
+
+async def _health_poller(url: str, duration: float, t: Tally) -> None:
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-c", _PROBE, url, str(duration), stdout=asyncio.subprocess.PIPE
+    )
+    out, _ = await proc.communicate()
+    try:
+        got = json.loads(out)
+    except ValueError:
+        t.errors.append(f"health probe failed (exit {proc.returncode})")
+        return
+    t.latencies += got["lat"]
+    for code in got["codes"]:
+        _classify(t, code, False)
+    t.errors += [f"health: {e}" for e in got["errors"]]
 
 
 async def run_phase(url: str, phase: Phase, duration: float, max_requests: int) -> dict[str, Any]:
@@ -236,7 +260,7 @@ async def run_phase(url: str, phase: Phase, duration: float, max_requests: int) 
             for _ in range(phase.streams)
         ]
         tasks += [_live_client(ws_url, health_budget, tallies["live"]) for _ in range(phase.live)]
-        tasks += [_health_poller(c, health_budget, tallies["health"])]
+        tasks += [_health_poller(url, duration, tallies["health"])]
         await asyncio.gather(*tasks)
         wall = time.perf_counter() - t0
         # after the phase: the server still answers, and every slot came back
