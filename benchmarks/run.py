@@ -1,6 +1,6 @@
 """Speed and scale benchmarks of apu-servo (issue 5), each figure beside its baseline and ratio.
 
-    python -m benchmarks.run            # everything (about 6-8 minutes on 2 shared cores)
+    python -m benchmarks.run            # everything (10-20 minutes on 2 shared cores)
     python -m benchmarks.run --quick    # smaller Monte Carlo and shorter server loads
     python -m benchmarks.run --only single,sweep
 
