@@ -51,9 +51,12 @@ def test_clients_that_vanish_mid_stream_free_their_slots(tmp_path: Path) -> None
                 b"POST /api/simulate/stream HTTP/1.1\r\nHost: 127.0.0.1\r\n"
                 b"Content-Type: application/json\r\nContent-Length: %d\r\n\r\n%s" % (len(payload), payload)
             )
+            raw.settimeout(60)
             got = b""
             while b"event: sample" not in got:
-                got += raw.recv(65536)
+                chunk = raw.recv(65536)
+                assert chunk, got[:500]  # the server closed before the first sample
+                got += chunk
             assert c.get("/api/health").json()["runs"] == 1, attempt
             # the one slot is held: a second run is refused meanwhile
             assert c.post("/api/simulate", json={"scenario": {"t_end": 0.5}}).status_code == 503
