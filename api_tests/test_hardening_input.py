@@ -9,6 +9,7 @@ tight limits, so that no example can hold the CPU for long. The checks: never a 
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -25,8 +26,9 @@ from .conftest import ThreadServer, make_settings
 
 pytestmark = pytest.mark.hardening
 
-# Examples per route and per mode. Small on purpose: the tier runs on two shared cores.
-EXAMPLES = 30
+# Examples per route and per mode. Small on purpose: the tier runs on two shared cores; a deeper
+# search: HARDENING_FUZZ_EXAMPLES=300 python -m pytest api_tests/test_hardening_input.py
+EXAMPLES = int(os.environ.get("HARDENING_FUZZ_EXAMPLES", "30"))
 
 # Limits of the fuzzed server: every example is cheap whatever it asks for.
 FUZZ_LIMITS: dict[str, Any] = {
