@@ -18,7 +18,9 @@ COPY model/ model/
 COPY server/ server/
 COPY frontend_assets/ frontend_assets/
 # editable, as in the README: the page's files stay next to the code at /app
-RUN pip install --no-deps -e . && python -c "import model, server.app"
+# compile the model's fast path once, into the image (numba's cache next to the code), so that the
+# first start serves at once
+RUN pip install --no-deps -e . && python -c "import server.app; from model.system import warm_up; warm_up()"
 
 # ---- run: the venv and the source, as a non-root user ---------------------------------------------
 FROM python:3.11-slim
@@ -31,7 +33,8 @@ RUN groupadd --system --gid 10001 apu \
     && useradd --system --uid 10001 --gid apu --no-create-home --shell /usr/sbin/nologin apu \
     && mkdir -p /data && chown apu:apu /data
 COPY --from=build /opt/venv /opt/venv
-COPY --from=build /app /app
+# owned by the runtime user so that numba can refresh its cache if the CPU differs from the build's
+COPY --from=build --chown=10001:10001 /app /app
 WORKDIR /app
 USER 10001:10001
 VOLUME ["/data"]

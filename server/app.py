@@ -8,11 +8,12 @@ lifespan starts the job runner (which resumes unfinished jobs) and enters the da
 from __future__ import annotations
 
 import logging
-import threading
+import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
+import anyio
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
@@ -102,9 +103,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner = JobRunner(settings)
         app.state.jobs = runner
         runner.start()
-        # load (or compile and cache) the model's compiled code in the background, so that the
-        # first request does not pay for it and start-up is not held up
-        threading.Thread(target=_warm_up, name="apu-servo-warm-up", daemon=True).start()
+        # load (or, the first time, compile and cache) the model's compiled code before serving,
+        # so that no request pays for it: with the cache on disk this takes well under a second
+        await anyio.to_thread.run_sync(_warm_up)
         try:
             with dashboard.running(app, settings):
                 yield
@@ -147,8 +148,12 @@ def _warm_up() -> None:
         from model.system import warm_up
     except ImportError:  # a model without a compiled path
         return
+    t0 = time.monotonic()
     try:
         warm_up()
+        took = time.monotonic() - t0
+        if took > 2.0:
+            log.warning("compiled the model's fast path in %.0f s (cached on disk for later starts)", took)
     except Exception:  # never fatal: the first request compiles instead
         log.exception("warming up the model failed")
 

@@ -176,7 +176,11 @@ def _scenario_args(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--kp", help="proportional gain, e.g. 2mA/deg")
     sp.add_argument("--ki", help="integral gain, e.g. '1 mA/(deg*s)'")
     sp.add_argument("--kd", help="derivative gain, e.g. '0.115 mA*s/deg'")
-    sp.add_argument("--method", choices=["LSODA", "Radau", "BDF", "RK45", "DOP853"])
+    sp.add_argument(
+        "--method",
+        choices=["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"],
+        help="integrator (default Rodas4, the compiled path; the others are scipy's)",
+    )
     sp.add_argument(
         "--profile",
         help='profile as JSON, e.g. \'{"of":"setpoint","shape":"ramp",'
