@@ -125,6 +125,21 @@ def test_fuzz_every_route(case: Any, fuzz_server: ThreadServer) -> None:
     check_error_response(r, op)
 
 
+def test_fuzzing_leaked_no_run_slot(fuzz_server: ThreadServer) -> None:
+    """After the fuzzing (which runs first in this module), every run and stream slot is back."""
+    import time
+
+    with httpx.Client(base_url=fuzz_server.url, timeout=30) as c:
+        for _ in range(200):
+            h = c.get("/api/health").json()
+            if h["runs"] == 0:
+                break
+            time.sleep(0.05)
+        assert h["runs"] == 0 and h["live_sessions"] == 0, h
+        r = c.post("/api/simulate/stream", json={"scenario": {"t_end": 0.5}, "output": {"n_points": 11}})
+        assert r.status_code == 200 and "event: end" in r.text
+
+
 def test_fuzz_covered_every_route() -> None:
     """The parametrised fuzz test above got one item per documented operation."""
     ops = {f"{m.upper()} {p}" for p, item in _spec()["paths"].items() for m in item}
