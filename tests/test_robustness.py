@@ -9,8 +9,12 @@ from hypothesis import strategies as st
 from model import ModelError, Scenario, ServoParams, simulate
 from model.params import field_meta
 
-NUMERIC = [n for n in ServoParams.model_fields if (field_meta(ServoParams, n).get("maximum") is not None
-           and not n.startswith(("a", "b", "c", "tm_"))) or n in ("b0", "A1", "A01")]
+NUMERIC = [
+    n
+    for n in ServoParams.model_fields
+    if (field_meta(ServoParams, n).get("maximum") is not None and not n.startswith(("a", "b", "c", "tm_")))
+    or n in ("b0", "A1", "A01")
+]
 
 
 @st.composite
@@ -33,8 +37,7 @@ def params_in_bounds(draw):
 def test_simulate_is_finite_or_explains(values, kind):
     try:
         p = ServoParams(**values)
-        sc = Scenario(kind=kind, target="70 deg", current="30 mA", t_end=0.5,
-                      solver={"max_wall_time": 10.0})
+        sc = Scenario(kind=kind, target="70 deg", current="30 mA", t_end=0.5, solver={"max_wall_time": 10.0})
         r = simulate(p, sc, n_points=51)
     except ModelError as exc:
         assert str(exc)  # a reason, in words
