@@ -12,35 +12,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .params import ServoParams, check_physical, error_line, field_meta
+from .params import ServoParams, error_line
 from .scenario import Scenario
 from .sweeps import apply_case, flat_metrics
 from .system import ModelError, simulate
-
-
-def _apply_numeric(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str]) -> ServoParams:
-    """:func:`~model.sweeps.apply_case` for overrides that are all physical numbers: each new
-    value is vetted by :func:`~model.params.check_physical` (what the fields' validators call)
-    and the rest of ``base``, valid already, is not validated again."""
-    vetted = {}
-    for name, value in case.items():
-        v = check_physical(ServoParams, name, value, parse=True)
-        vetted[name] = check_physical(ServoParams, name, float(v), parse=False)
-    params = base.model_copy(update=vetted)
-    if "n" in hold and "d2" not in case:
-        d2 = params.d1**2 / (4.0 * base.n * params.lc0)
-        params = params.model_copy(update={"d2": check_physical(ServoParams, "d2", d2, parse=False)})
-    return params
-
-
-def _numeric(case: Mapping[str, Any]) -> bool:
-    return all(
-        name in ServoParams.model_fields
-        and bool(field_meta(ServoParams, name))
-        and isinstance(v, (int, float))
-        and not isinstance(v, bool)
-        for name, v in case.items()
-    )
 
 
 def run_cases(
@@ -60,7 +35,7 @@ def run_cases(
     for case in cases:
         row: dict[str, Any] = {**case}
         try:
-            params = _apply_numeric(base_p, case, hold) if _numeric(case) else apply_case(base_p, case, hold)
+            params = apply_case(base_p, case, hold)
             row.update({"d2": params.d2, "n": params.n} if "n" in hold else {})
             r = simulate(params, sc)
             row.update(ok=True, error=None, **flat_metrics(r))

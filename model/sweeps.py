@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from .metrics import METRIC_NAMES
-from .params import ServoParams, error_line, field_meta
+from .params import ServoParams, check_physical, error_line, field_meta
 from .results import METRIC_SERIES
 from .scenario import Scenario
-from .system import ModelError, simulate
+from .system import ModelError
 from .units import UnitError, to_si
 
 
@@ -73,10 +73,28 @@ def monte_carlo_cases(
 
 
 def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] = ()) -> ServoParams:
-    """``base`` with the overrides of ``case``; ``hold=["n"]`` keeps n by scaling d2."""
-    params = ServoParams.with_values(base, **case)
+    """``base`` with the overrides of ``case``; ``hold=["n"]`` keeps n by scaling d2.
+
+    Overrides that are all physical numbers (the usual sweep or Monte Carlo case) are vetted one
+    by one with :func:`~model.params.check_physical`, what the fields' validators call, and the
+    rest of ``base``, valid already, is not validated again; anything else (unit strings, choices)
+    goes through the full validation.
+    """
+    numeric = all(
+        name in ServoParams.model_fields
+        and bool(field_meta(ServoParams, name))
+        and isinstance(v, (int, float))
+        and not isinstance(v, bool)
+        for name, v in case.items()
+    )
+    if numeric:
+        vetted = {n: check_physical(ServoParams, n, float(v), parse=False) for n, v in case.items()}
+        params = base.model_copy(update=vetted)
+    else:
+        params = ServoParams.with_values(base, **case)
     if "n" in hold and "d2" not in case:
-        params = ServoParams.with_values(params, d2=params.d1**2 / (4.0 * base.n * params.lc0))
+        d2 = params.d1**2 / (4.0 * base.n * params.lc0)
+        params = params.model_copy(update={"d2": check_physical(ServoParams, "d2", d2, parse=False)})
     return params
 
 
@@ -90,24 +108,22 @@ def flat_metrics(result: Any) -> dict[str, float | None]:
     return out
 
 
-def run_case(
-    task: tuple[dict[str, Any], dict[str, Any], dict[str, Any], Sequence[str], bool],
-) -> dict[str, Any]:
+Task = tuple[dict[str, Any], dict[str, Any], dict[str, Any], Sequence[str], bool]
+
+
+def run_case(task: Task) -> dict[str, Any]:
     """Simulate one case. ``task = (base, case, scenario, hold, with_series)`` as plain dicts, so
-    that it pickles to any worker. Never raises for a bad case: the row says ``ok = False``."""
+    that it pickles to any worker. Never raises for a bad case: the row says ``ok = False``.
+
+    The one-case form of :func:`model.batch.run_cases`.
+    """
+    from .batch import run_cases
+
     base_d, case, scen_d, hold, with_series = task
-    row: dict[str, Any] = {**case}
     try:
-        base = ServoParams(**base_d)
-        params = apply_case(base, case, hold)
-        row.update({"d2": params.d2, "n": params.n} if "n" in hold else {})
-        r = simulate(params, Scenario(**scen_d))
-        row.update(ok=True, error=None, **flat_metrics(r))
-        if with_series:
-            row["series"] = {"t": r.t.tolist(), **{k: v.tolist() for k, v in r.series.items()}}
-    except (ModelError, ValueError) as exc:
-        row.update(ok=False, error=error_line(exc))
-    return row
+        return run_cases(base_d, [case], scen_d, hold, with_series)[0]
+    except (ModelError, ValueError) as exc:  # the base or the scenario itself is invalid
+        return {**case, "ok": False, "error": error_line(exc)}
 
 
 def run_study(
