@@ -72,13 +72,22 @@ def monte_carlo_cases(
     return [{n: float(v[k]) for n, v in draws.items()} for k in range(samples)]
 
 
+def _with_numbers(base: ServoParams, updates: Mapping[str, float]) -> ServoParams:
+    """``base`` with numeric ``updates``, each vetted by :func:`~model.params.check_physical`
+    (what the fields' validators call); the rest of ``base``, valid already, is not validated
+    again. A bad value raises the same :class:`pydantic.ValidationError` as the full validation."""
+    try:
+        vetted = {n: check_physical(ServoParams, n, float(v), parse=False) for n, v in updates.items()}
+    except ValueError:
+        return ServoParams.with_values(base, **updates)  # raises the full, field-named error
+    return base.model_copy(update=vetted)
+
+
 def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] = ()) -> ServoParams:
     """``base`` with the overrides of ``case``; ``hold=["n"]`` keeps n by scaling d2.
 
-    Overrides that are all physical numbers (the usual sweep or Monte Carlo case) are vetted one
-    by one with :func:`~model.params.check_physical`, what the fields' validators call, and the
-    rest of ``base``, valid already, is not validated again; anything else (unit strings, choices)
-    goes through the full validation.
+    Overrides that are all physical numbers (the usual sweep or Monte Carlo case) take the quick
+    path of :func:`_with_numbers`; anything else (unit strings, choices) the full validation.
     """
     numeric = all(
         name in ServoParams.model_fields
@@ -87,14 +96,9 @@ def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] =
         and not isinstance(v, bool)
         for name, v in case.items()
     )
-    if numeric:
-        vetted = {n: check_physical(ServoParams, n, float(v), parse=False) for n, v in case.items()}
-        params = base.model_copy(update=vetted)
-    else:
-        params = ServoParams.with_values(base, **case)
+    params = _with_numbers(base, case) if numeric else ServoParams.with_values(base, **case)
     if "n" in hold and "d2" not in case:
-        d2 = params.d1**2 / (4.0 * base.n * params.lc0)
-        params = params.model_copy(update={"d2": check_physical(ServoParams, "d2", d2, parse=False)})
+        params = _with_numbers(params, {"d2": params.d1**2 / (4.0 * base.n * params.lc0)})
     return params
 
 
