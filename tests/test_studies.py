@@ -72,3 +72,14 @@ def test_linearisation_matches_small_step():
     assert bode["mag_db"].shape == bode["w"].shape
     m = lin.margins()
     assert m["phase_margin_deg"] is not None and m["phase_margin_deg"] > 0
+
+
+@pytest.mark.parametrize("case", [{"d1": float("inf")}, {"d1": -1e-3}, {"V": "abc"}])
+def test_bad_case_raises_the_field_named_validation_error(case):
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError) as e:
+        apply_case(P, case)
+    assert e.value.errors()[0]["loc"] == (next(iter(case)),)
+    with pytest.raises(ValidationError, match="d2"):
+        apply_case(P, {"d1": 4e-3}, hold=["n"])  # n held: d2 = 44.8 mm, past its range
