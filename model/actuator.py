@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .aero import load_force
-from .linkage import theta_of_y, y_of_theta
+from .linkage import y_of_theta
 
 if TYPE_CHECKING:
     from .params import ServoParams
@@ -88,8 +88,3 @@ def static_opening(p2: Any, p: ServoParams, *, n_grid: int = 1801) -> Any:
     th = np.where(~exceeds.any(axis=1), p.theta_max, th)
     th = th.reshape(p2.shape)
     return th if th.ndim else float(th)
-
-
-def stroke_to_angle(y: Any, p: ServoParams) -> Any:
-    """Plate opening (rad) for stroke y (m): the linkage inverse, clipped to the stops."""
-    return theta_of_y(np.clip(y, 0.0, p.stroke_eff), p)

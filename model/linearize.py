@@ -9,7 +9,7 @@ the source of the fast pole near -5e3 1/s.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -128,7 +128,7 @@ def linearize(p: ServoParams, theta: float) -> Linearisation:
 
     def f(x: np.ndarray, u: float) -> np.ndarray:
         sc_u = Scenario(kind="current_step", current=min(max(u, 0.0), 0.1))
-        c = make_context_cached(ctx, sc_u)
+        c = replace(ctx, sc=sc_u)  # the same tables, another input current
         return rhs(0.0, x, c, FREE)[idx]
 
     n = len(idx)
@@ -148,10 +148,3 @@ def linearize(p: ServoParams, theta: float) -> Linearisation:
     D = np.zeros((2, 1))
     names = ("p2", "y", "v") + (("i",) if lag else ())
     return Linearisation(theta, i0, p2, A, B, C, D, names, ("theta", "p2"), valve_linearisation(x1, p))
-
-
-def make_context_cached(ctx: Any, sc: Scenario) -> Any:
-    """The context of ``ctx`` with another scenario (tables reused)."""
-    from dataclasses import replace
-
-    return replace(ctx, sc=sc)

@@ -9,7 +9,6 @@ pure.
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -146,10 +145,3 @@ def run_study(
     for k, row in enumerate(rows):
         row["case"] = k
     return rows
-
-
-def finite_or_none(x: Any) -> Any:
-    """JSON-safe number: NaN and infinities become None."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

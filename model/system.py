@@ -39,7 +39,7 @@ from .metrics import step_metrics
 from .params import ServoParams
 from .results import METRIC_SERIES, SimResult
 from .scenario import Profile, Scenario
-from .torque_motor import current_for_gap, gap
+from .torque_motor import armature_rate, current_for_gap, gap
 
 STATES = ("p2", "y", "v", "xi", "i")
 FREE, LOW, HIGH = 0, 1, 2
@@ -180,11 +180,6 @@ def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
     return i, sp, dxi
 
 
-def coil_current(t: Any, x: Any, ctx: Context) -> Any:
-    """The current through the coil: the armature state with the lag on, else the command."""
-    return x[4] if ctx.p.tau_tm > 0 else command(t, x, ctx)[0]
-
-
 def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     r"""Right-hand side dx/dt of the servo valve.
 
@@ -208,7 +203,7 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
         dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p)
     else:
         dy, dv = 0.0, 0.0
-    di = (i_cmd - ia) / p.tau_tm if p.tau_tm > 0 else 0.0
+    di = armature_rate(ia, i_cmd, p)
     return np.array([dp2, dy, dv, dxi, di], dtype=float)
 
 
@@ -515,6 +510,12 @@ def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.
     }  # fmt: skip
 
 
+def _check_finite(series: dict[str, np.ndarray]) -> None:
+    """Never NaN silently: a run whose states left the finite numbers is an error."""
+    if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
+        raise ModelError("the run produced non-finite values; check the parameters and tolerances")
+
+
 class Simulation:
     """One run, consumed chunk by chunk as the integrator advances (for streaming), or whole.
 
@@ -560,8 +561,7 @@ class Simulation:
         series_fn = series_compiled if self._compiled else series_of
         for t, X in self._iter:
             series = series_fn(t, X, self.ctx)
-            if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
-                raise ModelError("the run produced non-finite values; check the parameters and tolerances")
+            _check_finite(series)
             self._t.append(t)
             self._x.append(X)
             yield {"t": t, **series}
@@ -578,8 +578,7 @@ class Simulation:
         t = np.concatenate(self._t)
         X = np.concatenate(self._x, axis=1)
         series = (series_compiled if self._compiled else series_of)(t, X, self.ctx)
-        if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
-            raise ModelError("the run produced non-finite values; check the parameters and tolerances")
+        _check_finite(series)
         metrics = {k: step_metrics(t, series[k], t_step=self.scenario.t_step) for k in METRIC_SERIES}
         return SimResult(
             t=t,

@@ -281,17 +281,16 @@ reconnects after ``end`` (id ``end``) gets 204, which stops it. ``pace`` is ``ma
 real-time factor."""
 
 
-@router.get(
-    "/api/simulate/stream",
-    response_class=EventSourceResponse,
-    responses={
-        **ERRORS,
-        429: {"model": ErrorOut, "description": "Too many streams from this client."},
-    },
-    summary="Stream a simulation (SSE), inputs in the query",
-    description=_STREAM_DOC,
-    dependencies=[Depends(_slots, scope="request")],
-)
+# the GET and POST forms of the stream differ only in where the request comes from
+_STREAM_ROUTE: dict[str, Any] = {
+    "response_class": EventSourceResponse,
+    "responses": {**ERRORS, 429: {"model": ErrorOut, "description": "Too many streams from this client."}},
+    "description": _STREAM_DOC,
+    "dependencies": [Depends(_slots, scope="request")],
+}
+
+
+@router.get("/api/simulate/stream", summary="Stream a simulation (SSE), inputs in the query", **_STREAM_ROUTE)
 async def stream_get(
     job: Annotated[StreamJob, Depends(_query_request)],
 ) -> AsyncIterator[ServerSentEvent]:
@@ -299,17 +298,7 @@ async def stream_get(
         yield ev
 
 
-@router.post(
-    "/api/simulate/stream",
-    response_class=EventSourceResponse,
-    responses={
-        **ERRORS,
-        429: {"model": ErrorOut, "description": "Too many streams from this client."},
-    },
-    summary="Stream a simulation (SSE), inputs in the body",
-    description=_STREAM_DOC,
-    dependencies=[Depends(_slots, scope="request")],
-)
+@router.post("/api/simulate/stream", summary="Stream a simulation (SSE), inputs in the body", **_STREAM_ROUTE)
 async def stream_post(
     job: Annotated[StreamJob, Depends(_body_request)],
 ) -> AsyncIterator[ServerSentEvent]:
