@@ -23,6 +23,13 @@ not stopped, so chunked streams equal whole runs.
 
 Everything is ``cache=True``: the first import after installation compiles (tens of seconds) and
 writes the machine code next to this file (or to ``NUMBA_CACHE_DIR``); later processes load it.
+
+The small functions are ``inline="always"``: numba then copies them into their callers instead of
+calling them (a call between compiled functions passes every array as a struct of seven words
+and keeps LLVM from optimising across it; inlining the components and the LU made a run about
+20 % faster). The four entry points (``integrate_chunk``, ``rhs_into``, ``series_into``,
+``static_pressure``) stay calls: inlining ``rhs_into`` into the nine places of a step as well
+would gain a few per cent more for a compilation seven times longer.
 """
 
 from __future__ import annotations
@@ -114,20 +121,20 @@ PR_LAMINAR = 0.999  # as model.flow.PR_LAMINAR
 
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def critical_ratio(k):
     """Twin of :func:`model.flow.critical_ratio`."""
     return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _psi_raw(r, k):
     # r^(2/k) - r^((k+1)/k) = a^2 - r a with a = r^(1/k): one power instead of two
     a = r ** (1.0 / k)
     return math.sqrt(max(2.0 * k / (k - 1.0) * (a * a - r * a), 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flow_function(r, k, rc=-1.0):
     """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio if known."""
     r = min(max(r, 0.0), 1.0)
@@ -138,7 +145,7 @@ def flow_function(r, k, rc=-1.0):
     return _psi_raw(min(max(r, rc), PR_LAMINAR), k)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0):
     """Twin of :func:`model.flow.orifice_flow` (scalar)."""
     if pa >= pb:
@@ -149,14 +156,14 @@ def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0):
     return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def q_in(p2, P):
     """Twin of :func:`model.flow.q_in`."""
     area = math.pi * P[I_D1] ** 2 / 4.0
     return orifice_flow(area, P[I_C1], P[I_P1], P[I_TSUP], p2, P[I_T2], P[I_K], P[I_R], P[I_RC])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def q_out(p2, x1, P):
     """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`)."""
     area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
@@ -176,13 +183,13 @@ def static_pressure(x1, P, iterations=80):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def gap(i, P):
     """Twin of :func:`model.torque_motor.gap`."""
     return max(P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]), 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def load_force(theta, P):
     """Twin of :func:`model.aero.load_force`."""
     td = theta * RAD2DEG
@@ -194,7 +201,7 @@ def load_force(theta, P):
     return P[I_LSCALE] * f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dy_dtheta(theta, P):
     """Twin of :func:`model.linkage.dy_dtheta`."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
@@ -204,19 +211,19 @@ def dy_dtheta(theta, P):
     return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def spring_force(y, P):
     """Twin of :func:`model.actuator.spring_force`."""
     return P[I_KY] * y + P[I_PRELOAD]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def drive_force(p2, y, theta, P):
     """Twin of :func:`model.actuator.drive_force`."""
     return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - load_force(theta, P)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_force(v, P):
     """Twin of :func:`model.actuator.friction_force`."""
     sgn = math.tanh(v / P[I_VSM])
@@ -225,13 +232,13 @@ def friction_force(v, P):
     return P[I_FC] * sgn
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def acceleration(p2, y, v, theta, P):
     """Twin of :func:`model.actuator.acceleration`."""
     return (drive_force(p2, y, theta, P) - P[I_BY] * v - friction_force(v, P)) / P[I_MY]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def profile_value(t, P, times, values):
     """Twin of :func:`model.system._profile_value` (scalar)."""
     shape = int(P[I_PROF_SHAPE])
@@ -248,7 +255,7 @@ def profile_value(t, P, times, values):
     return np.interp(t, times, values)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def interp(x, xp, fp):
     """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held)."""
     n = xp.shape[0]
@@ -269,7 +276,7 @@ def interp(x, xp, fp):
     return fp[lo] + (fp[hi] - fp[lo]) * ((x - xp[lo]) / dx)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
     (current, setpoint, integrator rate)."""
@@ -349,13 +356,13 @@ def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
         out[7, k] = sp
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def net_drive(x, P, th_grid, y_grid):
     """Twin of :func:`model.system._net_drive`."""
     return drive_force(x[0], x[1], interp(x[1], y_grid, th_grid), P)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mode_at_rest(x, P, th_grid, y_grid):
     """Twin of :func:`model.system._mode_at_rest`."""
     if x[1] <= 0.0 and net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
@@ -365,7 +372,7 @@ def mode_at_rest(x, P, th_grid, y_grid):
     return FREE
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def event_value(j, x, mode, P, th_grid, y_grid):
     """The event functions of :func:`model.system._events`: j = 0, 1 off the stops, 0 on one."""
     if mode == FREE:
@@ -374,7 +381,7 @@ def event_value(j, x, mode, P, th_grid, y_grid):
     return sign * net_drive(x, P, th_grid, y_grid) - P[I_FSTATIC]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _crossed(g0, g1, direction):
     if direction > 0:
         return g0 <= 0.0 <= g1
@@ -417,7 +424,7 @@ DD31, DD32, DD33, DD34, DD35 = (
 SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lu(a, piv):
     """In-place LU with partial pivoting of a small dense matrix; False if singular."""
     n = a.shape[0]
@@ -444,7 +451,7 @@ def _lu(a, piv):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lu_solve(a, piv, b):
     n = a.shape[0]
     for k in range(n):
@@ -463,7 +470,7 @@ def _lu_solve(a, piv, b):
         b[r] = s / a[r, r]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dense(s, y0, d1, d2, d3, out):
     """RODAS dense output: y0 + s (d1 + (1 - s) (d2 + s d3)), s in [0, 1]."""
     for i in range(y0.shape[0]):
@@ -836,7 +843,7 @@ class CompiledRun:
         self, ctx, x0: np.ndarray, mode0: int, t_eval: np.ndarray, atol: np.ndarray, t0: float = 0.0
     ) -> None:
         sv = ctx.sc.solver
-        self.P, self.times, self.values = pack(ctx)
+        self.P, self.times, self.values = ctx.packed
         self.th, self.yg, self.iff = ctx.theta_grid, ctx.y_grid, ctx.iff_grid
         self.t_eval = np.ascontiguousarray(t_eval, dtype=float)
         self.X = np.empty((5, self.t_eval.size))

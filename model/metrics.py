@@ -12,9 +12,11 @@ The paper's "response time" (0.632 s at the baseline) is ``settling_time_2pct`` 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 METRIC_NAMES = (
     "initial_value",
@@ -49,34 +51,61 @@ class StepMetrics:
         return asdict(self)
 
 
-def _first_crossing(t: np.ndarray, s: np.ndarray, level: float) -> float | None:
-    """First time the normalised signal s (0 -> 1) reaches ``level``, interpolated."""
-    idx = np.nonzero(s >= level)[0]
-    if idx.size == 0:
-        return None
-    j = int(idx[0])
-    if j == 0:
-        return float(t[0])
-    s0, s1 = s[j - 1], s[j]
-    frac = (level - s0) / (s1 - s0) if s1 != s0 else 1.0
-    return float(t[j - 1] + frac * (t[j] - t[j - 1]))
+@njit(cache=True, error_model="numpy")  # a flat signal divides by zero: NaN, not an exception
+def _scan(t: np.ndarray, y: np.ndarray, levels: np.ndarray, bands: np.ndarray) -> tuple:  # type: ignore[type-arg]
+    """The sample work of :func:`step_metrics` in one compiled pass over ``y(t)`` (from the step).
+
+    Returns (index of the peak deviation, the first times s reaches each level, the settling
+    times of each band from t[0], max s, min s) with s = (y - y[0]) / (y[-1] - y[0]); NaN
+    stands for "never" (a crossing) and "within the last 5 %" (a settling time). NaN samples are
+    skipped.
+    """
+    n = y.shape[0]
+    y0 = y[0]
+    change = y[n - 1] - y0
+    k_peak, dev_max = 0, -1.0
+    s_max, s_min = -np.inf, np.inf
+    crossed = np.full(levels.shape[0], np.nan)
+    for j in range(n):
+        dev = abs(y[j] - y0)
+        if dev > dev_max:
+            k_peak, dev_max = j, dev
+        s = (y[j] - y0) / change
+        s_max = max(s_max, s)
+        s_min = min(s_min, s)
+        for m in range(levels.shape[0]):
+            if np.isnan(crossed[m]) and s >= levels[m]:
+                if j == 0:
+                    crossed[m] = t[0]
+                else:
+                    s_prev = (y[j - 1] - y0) / change
+                    frac = (levels[m] - s_prev) / (s - s_prev) if s != s_prev else 1.0
+                    crossed[m] = t[j - 1] + frac * (t[j] - t[j - 1])
+    settled = np.zeros(bands.shape[0])  # 0: never outside its band
+    for m in range(bands.shape[0]):
+        band = bands[m]
+        for j in range(n - 1, -1, -1):
+            e0 = abs((y[j] - y0) / change - 1.0)
+            if not e0 > band:
+                continue
+            if j >= n - 1:
+                settled[m] = np.nan
+                break
+            # interpolate where |err| re-enters the band between samples j and j+1
+            e1 = abs((y[j + 1] - y0) / change - 1.0)
+            frac = (e0 - band) / (e0 - e1) if e0 != e1 else 1.0
+            ts = t[j] + frac * (t[j + 1] - t[j])
+            settled[m] = np.nan if ts > t[n - 1] - 0.05 * (t[n - 1] - t[0]) else ts - t[0]
+            break
+    return k_peak, crossed, settled, s_max, s_min
 
 
-def _settling(t: np.ndarray, err: np.ndarray, band: float, t_step: float) -> float | None:
-    """Time after which |err| stays within ``band`` (err normalised by the change)."""
-    outside = np.nonzero(np.abs(err) > band)[0]
-    if outside.size == 0:
-        return 0.0
-    j = int(outside[-1])
-    if j >= len(t) - 1:
-        return None
-    # interpolate where |err| re-enters the band between samples j and j+1
-    e0, e1 = abs(err[j]), abs(err[j + 1])
-    frac = (e0 - band) / (e0 - e1) if e0 != e1 else 1.0
-    ts = float(t[j] + frac * (t[j + 1] - t[j]))
-    if ts > t[-1] - 0.05 * (t[-1] - t_step):
-        return None
-    return ts - t_step
+_LEVELS = np.array([0.1, 0.632, 0.9])
+_BANDS = np.array([0.02, 0.05])
+
+
+def _opt(x: float) -> float | None:
+    return None if math.isnan(x) else float(x)
 
 
 def step_metrics(t: Any, y: Any, *, t_step: float = 0.0) -> StepMetrics:
@@ -96,31 +125,27 @@ def step_metrics(t: Any, y: Any, *, t_step: float = 0.0) -> StepMetrics:
     >>> round(m.t63, 3), round(m.settling_time_2pct, 2)
     (1.0, 3.91)
     """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    keep = t >= t_step
-    t, y = t[keep], y[keep]
+    t = np.ascontiguousarray(t, dtype=float)
+    y = np.ascontiguousarray(y, dtype=float)
+    if t_step > t[0]:
+        i0 = int(np.searchsorted(t, t_step, side="left"))
+        t, y = t[i0:], y[i0:]
     y_init, y_final = float(y[0]), float(y[-1])
-    change = y_final - y_init
-    dev = np.abs(y - y_init)
-    k = int(np.argmax(dev))
+    scale = abs(y_final - y_init)
+    k, crossed, settled, s_max, s_min = _scan(t, y, _LEVELS, _BANDS)
     peak, peak_time = float(y[k]), float(t[k] - t_step)
-    scale = abs(change)
     if scale <= 1e-12 * max(1.0, abs(y_final)):
         return StepMetrics(y_init, y_final, None, 0.0, 0.0, None, 0.0, 0.0, peak, peak_time)
-    s = (y - y_init) / change  # 0 at the start, 1 at the end
-    t10 = _first_crossing(t, s, 0.1)
-    t90 = _first_crossing(t, s, 0.9)
-    t63 = _first_crossing(t, s, 0.632)
+    t10, t63, t90 = (_opt(c) for c in crossed)
     return StepMetrics(
         initial_value=y_init,
         final_value=y_final,
         rise_time=None if t10 is None or t90 is None else t90 - t10,
-        settling_time_2pct=_settling(t, s - 1.0, 0.02, float(t[0])),
-        settling_time_5pct=_settling(t, s - 1.0, 0.05, float(t[0])),
+        settling_time_2pct=_opt(settled[0]),
+        settling_time_5pct=_opt(settled[1]),
         t63=None if t63 is None else t63 - t_step,
-        overshoot_pct=float(max(0.0, (s.max() - 1.0) * 100.0)),
-        undershoot_pct=float(max(0.0, -s.min() * 100.0)),
+        overshoot_pct=float(max(0.0, (s_max - 1.0) * 100.0)),
+        undershoot_pct=float(max(0.0, -s_min * 100.0)),
         peak=peak,
         peak_time=peak_time,
     )

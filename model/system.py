@@ -23,7 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
@@ -72,6 +72,11 @@ class Context:
         """Static current (A) holding theta_sp; clipped to 0..i_max where out of reach."""
         return np.interp(theta_sp, self.theta_grid, self.iff_grid)
 
+    @cached_property
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The compiled path's parameter vector and profile table (:func:`compiled.pack`), once."""
+        return compiled.pack(self)
+
 
 def feedforward_current(theta: Any, p: ServoParams) -> Any:
     """Current (A) that statically holds opening theta against spring, preload and load.
@@ -98,8 +103,9 @@ def _profile_value(pr: Profile, t: Any) -> Any:
 
 
 @lru_cache(maxsize=256)
-def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """The linkage-inverse and feed-forward tables of one parameter set, and p2 at 0 mA.
+def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+    """The linkage-inverse and feed-forward tables of one parameter set, p2 at 0 mA, the stroke
+    and the static friction.
 
     They depend on the parameters only, so they are cached (ServoParams is frozen): a repeated
     or interactive run with the same parameters skips them. The arrays are read-only.
@@ -115,7 +121,7 @@ def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     iff = np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
     for a in (theta_grid, y_grid, iff):
         a.flags.writeable = False
-    return theta_grid, y_grid, iff, p_lo
+    return theta_grid, y_grid, iff, p_lo, p.stroke_eff, float(static_friction(p))
 
 
 @lru_cache(maxsize=1024)
@@ -126,7 +132,7 @@ def _ff_target(p: ServoParams, target: float) -> float:
 def make_context(p: ServoParams, sc: Scenario) -> Context:
     """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
     try:
-        theta_grid, y_grid, iff, p_lo = _tables(p)
+        theta_grid, y_grid, iff, p_lo, stroke, f_static = _tables(p)
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     i_target = float("nan")
@@ -141,7 +147,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
                 f"p2 = {(p_hold - p.p0) / 1e3:.1f} kPa gauge, and the valve gives "
                 f"{(p_lo - p.p0) / 1e3:.1f} .. {(p_hi - p.p0) / 1e3:.1f} kPa gauge"
             )
-    return Context(p, sc, p.stroke_eff, theta_grid, y_grid, iff, static_friction(p), i_target)
+    return Context(p, sc, stroke, theta_grid, y_grid, iff, f_static, i_target)
 
 
 def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
@@ -251,12 +257,19 @@ def _events(ctx: Context, mode: int) -> list[Callable[..., float]]:
     return [release]
 
 
+@lru_cache(maxsize=64)
 def time_grid(t_end: float, n_points: int | None = None, dt: float | None = None) -> np.ndarray:
-    """The output grid: ``n_points`` samples (default 601) or a step ``dt``, both ends included."""
+    """The output grid: ``n_points`` samples (default 601) or a step ``dt``, both ends included.
+
+    Cached (the same few grids serve most runs), so the array is read-only.
+    """
     if dt is not None:
         n = round(t_end / dt) + 1
-        return np.linspace(0.0, (n - 1) * dt, n)
-    return np.linspace(0.0, t_end, 601 if n_points is None else n_points)
+        grid = np.linspace(0.0, (n - 1) * dt, n)
+    else:
+        grid = np.linspace(0.0, t_end, 601 if n_points is None else n_points)
+    grid.flags.writeable = False
+    return grid
 
 
 _METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": DOP853}
@@ -402,7 +415,8 @@ def integrate_iter_compiled(
     sv = ctx.sc.solver
     atol = np.array([sv.atol[s] for s in STATES])
     x = initial_state(ctx)
-    run = compiled.CompiledRun(ctx, x, _mode_at_rest(x, ctx), t_eval, atol)
+    P = ctx.packed[0]
+    run = compiled.CompiledRun(ctx, x, compiled.mode_at_rest(x, P, ctx.theta_grid, ctx.y_grid), t_eval, atol)
     deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
     if deadline is not None:
         chunk = min(chunk, 2000)  # look at the clock now and then
@@ -497,7 +511,7 @@ def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarra
 
 def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
     """:func:`series_of` by its compiled twin (the same series, tested against it)."""
-    P, times, values = compiled.pack(ctx)
+    P, times, values = ctx.packed
     out = np.empty((8, t.size))
     compiled.series_into(
         np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P,

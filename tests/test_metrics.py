@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from model.metrics import step_metrics
 
@@ -54,3 +56,69 @@ def test_step_time_offset():
 def test_flat_signal():
     m = step_metrics(T, np.full_like(T, 3.0))
     assert m.final_value == 3.0 and m.settling_time_2pct == 0.0 and m.rise_time is None
+
+
+# --- the compiled scan against the definitions, sample by sample ---------------------------------
+def _by_definition(t, y, t_step=0.0):
+    """The metrics straight from their definitions (boolean masks over the samples)."""
+    keep = t >= t_step
+    t, y = t[keep], y[keep]
+    y0, y1 = y[0], y[-1]
+    change = y1 - y0
+    if abs(change) <= 1e-12 * max(1.0, abs(y1)):
+        return None
+    s = (y - y0) / change
+
+    def first(level):
+        idx = np.nonzero(s >= level)[0]
+        if idx.size == 0:
+            return None
+        j = idx[0]
+        if j == 0:
+            return t[0]
+        return t[j - 1] + (level - s[j - 1]) / (s[j] - s[j - 1]) * (t[j] - t[j - 1]) if s[j] != s[j - 1] else t[j]
+
+    def settle(band):
+        out = np.nonzero(np.abs(s - 1) > band)[0]
+        if out.size == 0:
+            return 0.0
+        j = out[-1]
+        if j >= len(t) - 1:
+            return None
+        e0, e1 = abs(s[j] - 1), abs(s[j + 1] - 1)
+        ts = t[j] + ((e0 - band) / (e0 - e1) if e0 != e1 else 1.0) * (t[j + 1] - t[j])
+        return None if ts > t[-1] - 0.05 * (t[-1] - t[0]) else ts - t[0]
+
+    t10, t63, t90 = first(0.1), first(0.632), first(0.9)
+    return {
+        "t63": None if t63 is None else t63 - t_step,
+        "rise_time": None if t10 is None or t90 is None else t90 - t10,
+        "settling_time_2pct": settle(0.02),
+        "settling_time_5pct": settle(0.05),
+        "overshoot_pct": max(0.0, (s.max() - 1) * 100),
+        "undershoot_pct": max(0.0, -s.min() * 100),
+        "peak": y[np.argmax(np.abs(y - y0))],
+    }
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=2, max_size=40),
+    st.sampled_from([0.0, 0.3, 0.5]),
+    st.booleans(),
+)
+def test_metrics_match_their_definitions(values, t_step, rounded):
+    y = np.round(values, -5) if rounded else np.asarray(values)  # ties and plateaus too
+    t = np.linspace(0.0, 1.0, len(y))
+    if t_step > 0 and np.count_nonzero(t >= t_step) < 2:
+        return
+    ref = _by_definition(t, y, t_step)
+    m = step_metrics(t, y, t_step=t_step).to_dict()
+    if ref is None:
+        assert m["settling_time_2pct"] == 0.0 and m["rise_time"] is None
+        return
+    for key, want in ref.items():
+        got = m[key]
+        assert (got is None) == (want is None), key
+        if want is not None:
+            assert got == pytest.approx(want, rel=1e-9, abs=1e-12), key
