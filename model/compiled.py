@@ -24,12 +24,15 @@ not stopped, so chunked streams equal whole runs.
 Everything is ``cache=True``: the first import after installation compiles (tens of seconds) and
 writes the machine code next to this file (or to ``NUMBA_CACHE_DIR``); later processes load it.
 
-The small functions are ``inline="always"``: numba then copies them into their callers instead of
-calling them (a call between compiled functions passes every array as a struct of seven words
-and keeps LLVM from optimising across it; inlining the components and the LU made a run about
-20 % faster). The four entry points (``integrate_chunk``, ``rhs_into``, ``series_into``,
-``static_pressure``) stay calls: inlining ``rhs_into`` into the nine places of a step as well
-would gain a few per cent more for a compilation seven times longer.
+Calls between compiled functions cost: each array argument travels as a struct of seven words
+with an atomic reference count taken and dropped around the call, and LLVM cannot optimise
+across it. So the small functions are ``inline="always"`` (numba copies them into their
+callers: the components and the LU, about 20 % of a run) and ``rhs_into`` is ``forceinline``
+(LLVM inlines it into the integrator's four places: the Jacobian, the time derivative and the
+stage loop, another 10 %); the stages are one loop over the coefficient tables so that the
+right-hand side appears once there. ``series_into`` and ``static_pressure`` stay plain entry
+points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages, compiled
+seven times longer for the same speed.
 """
 
 from __future__ import annotations
@@ -307,7 +310,7 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     return i, sp, dxi
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     """Twin of :func:`model.system.rhs`, writing dx/dt into ``out``."""
     p2, y, v, ia = x[0], x[1], x[2], x[4]
@@ -421,6 +424,24 @@ DD31, DD32, DD33, DD34, DD35 = (
     24.76722511418386,
     -6.594389125716872,
 )
+STAGE_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [A21, 0.0, 0.0, 0.0, 0.0],
+    [A31, A32, 0.0, 0.0, 0.0],
+    [A41, A42, A43, 0.0, 0.0],
+    [A51, A52, A53, A54, 0.0],
+    [A51, A52, A53, A54, 1.0],
+])
+STAGE_G = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [C21, 0.0, 0.0, 0.0, 0.0],
+    [C31, C32, 0.0, 0.0, 0.0],
+    [C41, C42, C43, 0.0, 0.0],
+    [C51, C52, C53, C54, 0.0],
+    [C61, C62, C63, C64, C65],
+])
+STAGE_C = np.array([0.0, C2, C3, C4, 1.0, 1.0])
+STAGE_D = np.array([D1, D2, D3, D4, 0.0, 0.0])
 SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
 
 
@@ -518,18 +539,13 @@ def integrate_chunk(
     ft = np.empty(n)
     fx = np.zeros(n)
     xn = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    k5 = np.empty(n)
-    k6 = np.empty(n)
     dd1 = np.empty(n)
     dd2 = np.empty(n)
     dd3 = np.empty(n)
     xi = np.empty(n)
     xo = np.empty(n)
     jac = np.empty((n, n))
+    K = np.empty((6, n))
     E = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
     t_end = S[S_TEND]
@@ -568,16 +584,12 @@ def integrate_chunk(
         # land on the step time: the command jumps there
         if t < t_step < t + h:
             h = t_step - t
-        # Jacobian by forward differences (mode's right-hand side)
+        # the Jacobian by forward differences (mode's right-hand side)
         rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f0)
         J[J_NFEV] += 1
         for j in range(n):
             # columns that are exactly zero, or multiply stage increments that are exactly zero
-            if (
-                (j == 3 and P[I_KI] == 0.0)
-                or (j == 4 and P[I_TAUTM] <= 0.0)
-                or (j in (1, 2) and mode != FREE)
-            ):
+            if (j == 3 and P[I_KI] == 0.0) or (j == 4 and P[I_TAUTM] <= 0.0) or (j in (1, 2) and mode != FREE):
                 for i in range(n):
                     jac[i, j] = 0.0
                 continue
@@ -613,52 +625,31 @@ def integrate_chunk(
             if not _lu(E, piv):
                 h *= 0.5
                 continue
-            # stage 1
-            for i in range(n):
-                k1[i] = f0[i] + h * D1 * fx[i]
-            _lu_solve(E, piv, k1)
-            # stage 2
-            for i in range(n):
-                xn[i] = x[i] + A21 * k1[i]
-            rhs_into(t + C2 * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            for i in range(n):
-                k2[i] = f1[i] + C21 / h * k1[i] + h * D2 * fx[i]
-            _lu_solve(E, piv, k2)
-            # stage 3
-            for i in range(n):
-                xn[i] = x[i] + A31 * k1[i] + A32 * k2[i]
-            rhs_into(t + C3 * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            for i in range(n):
-                k3[i] = f1[i] + (C31 * k1[i] + C32 * k2[i]) / h + h * D3 * fx[i]
-            _lu_solve(E, piv, k3)
-            # stage 4
-            for i in range(n):
-                xn[i] = x[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i]
-            rhs_into(t + C4 * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            for i in range(n):
-                k4[i] = f1[i] + (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h + h * D4 * fx[i]
-            _lu_solve(E, piv, k4)
-            # stage 5
-            for i in range(n):
-                xn[i] = x[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]
-            rhs_into(t + h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            for i in range(n):
-                k5[i] = f1[i] + (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]) / h
-            _lu_solve(E, piv, k5)
-            # embedded solution, then stage 6 gives the solution and the error
-            for i in range(n):
-                xn[i] += k5[i]
-            rhs_into(t + h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            for i in range(n):
-                k6[i] = f1[i] + (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]) / h
-            _lu_solve(E, piv, k6)
+            # the six stages; the sixth gives the solution, the fifth the embedded one
+            for s in range(6):
+                if s == 0:
+                    for i in range(n):
+                        K[0, i] = f0[i] + h * D1 * fx[i]
+                else:
+                    for i in range(n):
+                        acc = x[i]
+                        for m in range(s):
+                            acc += STAGE_A[s, m] * K[m, i]
+                        xn[i] = acc
+                    rhs_into(t + STAGE_C[s] * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
+                    for i in range(n):
+                        acc = 0.0
+                        for m in range(s):
+                            acc += STAGE_G[s, m] * K[m, i]
+                        K[s, i] = f1[i] + acc / h + h * STAGE_D[s] * fx[i]
+                _lu_solve(E, piv, K[s])
             J[J_NFEV] += 5
             err = 0.0
             finite = True
             for i in range(n):
-                xn[i] += k6[i]
+                xn[i] += K[5, i]
                 sk = atol[i] + rtol * max(abs(x[i]), abs(xn[i]))
-                err += (k6[i] / sk) ** 2
+                err += (K[5, i] / sk) ** 2
                 if not math.isfinite(xn[i]):
                     finite = False
             err = math.sqrt(err / n)
@@ -691,8 +682,8 @@ def integrate_chunk(
         for i in range(n):
             xo[i] = x[i]
             dd1[i] = xn[i] - x[i]
-            dd2[i] = DD21 * k1[i] + DD22 * k2[i] + DD23 * k3[i] + DD24 * k4[i] + DD25 * k5[i]
-            dd3[i] = DD31 * k1[i] + DD32 * k2[i] + DD33 * k3[i] + DD34 * k4[i] + DD35 * k5[i]
+            dd2[i] = DD21 * K[0, i] + DD22 * K[1, i] + DD23 * K[2, i] + DD24 * K[3, i] + DD25 * K[4, i]
+            dd3[i] = DD31 * K[0, i] + DD32 * K[1, i] + DD33 * K[2, i] + DD34 * K[3, i] + DD35 * K[4, i]
         t_new = t + h
         S[S_H] = h_new
         # events on this step
