@@ -113,8 +113,11 @@ from numba import njit
     I_RC,
     I_E,
     I_FFC,
+    I_KINV,
+    I_P1K,
+    I_P0K,
     N_P,
-) = range(67)
+) = range(70)
 
 KIND_FF, KIND_CURRENT, KIND_ANGLE, KIND_PROF_CURRENT, KIND_PROF_SETPOINT = range(5)
 SHAPE_RAMP, SHAPE_SINE, SHAPE_TABLE = range(3)
@@ -131,46 +134,65 @@ def critical_ratio(k):
 
 
 @njit(cache=True, inline="always")
-def _psi_raw(r, k):
-    # r^(2/k) - r^((k+1)/k) = a^2 - r a with a = r^(1/k): one power instead of two
-    a = r ** (1.0 / k)
+def _psi_of(r, a, k):
+    # r^(2/k) - r^((k+1)/k) = a^2 - r a with a = r^(1/k): one power, or none if a is known
     return math.sqrt(max(2.0 * k / (k - 1.0) * (a * a - r * a), 0.0))
 
 
 @njit(cache=True, inline="always")
-def flow_function(r, k, rc=-1.0):
-    """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio if known."""
+def _psi_raw(r, k):
+    return _psi_of(r, r ** (1.0 / k), k)
+
+
+@njit(cache=True, inline="always")
+def flow_function(r, k, rc=-1.0, a=-1.0):
+    """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio and ``a``
+    r^(1/k), if the caller knows them."""
     r = min(max(r, 0.0), 1.0)
     if r > PR_LAMINAR:
         return _psi_raw(PR_LAMINAR, k) * (1.0 - r) / (1.0 - PR_LAMINAR)
     if rc < 0.0:
         rc = critical_ratio(k)
-    return _psi_raw(min(max(r, rc), PR_LAMINAR), k)
+    if r <= rc:
+        return _psi_raw(rc, k)  # choked
+    return _psi_of(r, a, k) if a >= 0.0 else _psi_raw(r, k)
 
 
 @njit(cache=True, inline="always")
-def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0):
-    """Twin of :func:`model.flow.orifice_flow` (scalar)."""
+def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
+    """Twin of :func:`model.flow.orifice_flow` (scalar); ``apa``, ``apb`` = pa^(1/k), pb^(1/k)
+    if the caller knows them: (pd/pu)^(1/k) is then a division, not a power."""
     if pa >= pb:
-        pu, pd, tu, sgn = pa, pb, ta, 1.0
+        pu, pd, tu, sgn, au, ad = pa, pb, ta, 1.0, apa, apb
     else:
-        pu, pd, tu, sgn = pb, pa, tb, -1.0
+        pu, pd, tu, sgn, au, ad = pb, pa, tb, -1.0, apb, apa
     r = pd / max(pu, 1e-12)
-    return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc))
+    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= 1e-12) else -1.0
+    return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc, a))
 
 
 @njit(cache=True, inline="always")
-def q_in(p2, P):
-    """Twin of :func:`model.flow.q_in`."""
+def root_k(p2, P):
+    """p2^(1/k), which both orifices' pressure ratios share (-1: not defined, p2 <= 0)."""
+    return p2 ** P[I_KINV] if p2 > 0.0 else -1.0
+
+
+@njit(cache=True, inline="always")
+def q_in(p2, P, b=-1.0):
+    """Twin of :func:`model.flow.q_in`; ``b`` = :func:`root_k` of p2 if known."""
     area = math.pi * P[I_D1] ** 2 / 4.0
-    return orifice_flow(area, P[I_C1], P[I_P1], P[I_TSUP], p2, P[I_T2], P[I_K], P[I_R], P[I_RC])
+    return orifice_flow(
+        area, P[I_C1], P[I_P1], P[I_TSUP], p2, P[I_T2], P[I_K], P[I_R], P[I_RC], P[I_P1K], b
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
-def q_out(p2, x1, P):
-    """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`)."""
+def q_out(p2, x1, P, b=-1.0):
+    """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`); ``b`` as in q_in."""
     area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
-    return orifice_flow(area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC])
+    return orifice_flow(
+        area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
+    )  # fmt: skip
 
 
 @njit(cache=True)
@@ -179,7 +201,8 @@ def static_pressure(x1, P, iterations=80):
     lo, hi = P[I_P0], P[I_P1]
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        if q_in(mid, P) - q_out(mid, x1, P) > 0:
+        b = root_k(mid, P)
+        if q_in(mid, P, b) - q_out(mid, x1, P, b) > 0:
             lo = mid
         else:
             hi = mid
@@ -319,7 +342,8 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     tau = P[I_TAUTM]
     i_coil = ia if tau > 0 else i_cmd
     x1 = gap(i_coil, P)
-    net = q_in(p2, P) - q_out(p2, x1, P)
+    b = root_k(p2, P)
+    net = q_in(p2, P, b) - q_out(p2, x1, P, b)
     if P[I_POLY] < 0.5:
         dp2 = P[I_R] * P[I_T2] / P[I_V] * net
     else:
@@ -349,8 +373,9 @@ def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
         i_coil = x[4] if tau > 0 else i_cmd
         x1 = gap(i_coil, P)
         f = load_force(theta, P)
-        out[0, k] = q_in(x[0], P)
-        out[1, k] = q_out(x[0], x1, P)
+        b = root_k(x[0], P)
+        out[0, k] = q_in(x[0], P, b)
+        out[1, k] = q_out(x[0], x1, P, b)
         out[2, k] = x1
         out[3, k] = i_coil
         out[4, k] = theta
@@ -784,6 +809,7 @@ def pack_params(p) -> np.ndarray:  # type: ignore[no-untyped-def]
         I_LA1: p.a1, I_LB1: p.b1, I_LC1: p.c1, I_LA2: p.a2, I_LB2: p.b2, I_LC2: p.c2,
         I_LA3: p.a3, I_LB3: p.b3, I_LC3: p.c3, I_LSCALE: p.load_scale, I_RC: critical_ratio(p.k),
         I_E: p.l2 * math.sin(p.b0) - p.l1 * math.sin(p.g0),
+        I_KINV: 1.0 / p.k, I_P1K: p.p1 ** (1.0 / p.k), I_P0K: p.p0 ** (1.0 / p.k),
     }  # fmt: skip
     for i, v in vals.items():
         P[i] = v

@@ -50,9 +50,13 @@ def test_orifice_flow_twin():
 def test_component_twins(p):
     ctx, P, _, _ = _P(p)
     for p2 in np.linspace(p.p0 * 0.9, p.p1 * 1.1, 25):
+        b = C.root_k(p2, P)  # the shared p2^(1/k) of the rhs: a division instead of a power
         for x1 in (0.0, 1e-5, 5e-5, 9.5e-5, p.d2):
-            assert C.q_out(p2, x1, P) == pytest.approx(float(q_out(p2, x1, p)), rel=REL, abs=1e-20)
+            want = float(q_out(p2, x1, p))
+            assert C.q_out(p2, x1, P) == pytest.approx(want, rel=REL, abs=1e-20)
+            assert C.q_out(p2, x1, P, b) == pytest.approx(want, rel=REL, abs=1e-20)
         assert C.q_in(p2, P) == pytest.approx(float(q_in(p2, p)), rel=REL, abs=1e-20)
+        assert C.q_in(p2, P, b) == pytest.approx(float(q_in(p2, p)), rel=REL, abs=1e-20)
     for i in np.linspace(0, 0.1, 21):
         assert C.gap(i, P) == pytest.approx(float(gap(i, p)), rel=REL, abs=1e-18)
     for th in np.linspace(0, math.pi / 2, 31):
