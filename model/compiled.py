@@ -449,22 +449,28 @@ DD31, DD32, DD33, DD34, DD35 = (
     24.76722511418386,
     -6.594389125716872,
 )
-STAGE_A = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0],
-    [A21, 0.0, 0.0, 0.0, 0.0],
-    [A31, A32, 0.0, 0.0, 0.0],
-    [A41, A42, A43, 0.0, 0.0],
-    [A51, A52, A53, A54, 0.0],
-    [A51, A52, A53, A54, 1.0],
-])
-STAGE_G = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0],
-    [C21, 0.0, 0.0, 0.0, 0.0],
-    [C31, C32, 0.0, 0.0, 0.0],
-    [C41, C42, C43, 0.0, 0.0],
-    [C51, C52, C53, C54, 0.0],
-    [C61, C62, C63, C64, C65],
-])
+# the same coefficients as stage tables (row s: stage s + 1): the argument x + sum A[s, m] k_m,
+# the increment terms sum G[s, m] k_m / h, the time t + C[s] h, the time-derivative term D[s] h
+STAGE_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0],
+        [A21, 0.0, 0.0, 0.0, 0.0],
+        [A31, A32, 0.0, 0.0, 0.0],
+        [A41, A42, A43, 0.0, 0.0],
+        [A51, A52, A53, A54, 0.0],
+        [A51, A52, A53, A54, 1.0],
+    ]
+)
+STAGE_G = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0],
+        [C21, 0.0, 0.0, 0.0, 0.0],
+        [C31, C32, 0.0, 0.0, 0.0],
+        [C41, C42, C43, 0.0, 0.0],
+        [C51, C52, C53, C54, 0.0],
+        [C61, C62, C63, C64, C65],
+    ]
+)
 STAGE_C = np.array([0.0, C2, C3, C4, 1.0, 1.0])
 STAGE_D = np.array([D1, D2, D3, D4, 0.0, 0.0])
 SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
@@ -614,7 +620,11 @@ def integrate_chunk(
         J[J_NFEV] += 1
         for j in range(n):
             # columns that are exactly zero, or multiply stage increments that are exactly zero
-            if (j == 3 and P[I_KI] == 0.0) or (j == 4 and P[I_TAUTM] <= 0.0) or (j in (1, 2) and mode != FREE):
+            if (
+                (j == 3 and P[I_KI] == 0.0)
+                or (j == 4 and P[I_TAUTM] <= 0.0)
+                or (j in (1, 2) and mode != FREE)
+            ):
                 for i in range(n):
                     jac[i, j] = 0.0
                 continue

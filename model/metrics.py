@@ -11,8 +11,8 @@ The paper's "response time" (0.632 s at the baseline) is ``settling_time_2pct`` 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 import math
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np

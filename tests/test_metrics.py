@@ -76,7 +76,9 @@ def _by_definition(t, y, t_step=0.0):
         j = idx[0]
         if j == 0:
             return t[0]
-        return t[j - 1] + (level - s[j - 1]) / (s[j] - s[j - 1]) * (t[j] - t[j - 1]) if s[j] != s[j - 1] else t[j]
+        if s[j] == s[j - 1]:
+            return t[j]
+        return t[j - 1] + (level - s[j - 1]) / (s[j] - s[j - 1]) * (t[j] - t[j - 1])
 
     def settle(band):
         out = np.nonzero(np.abs(s - 1) > band)[0]
