@@ -2,9 +2,10 @@
 
     python -m benchmarks.run            # everything (10-20 minutes on 2 shared cores)
     python -m benchmarks.run --quick    # smaller Monte Carlo and shorter server loads
-    python -m benchmarks.run --only single,sweep
+    python -m benchmarks.run --only single,accuracy,sweep
 
-Sections: ``single`` (one warm simulation against scipy LSODA over a plain-Python rhs), ``sweep``
+Sections: ``single`` (one warm simulation against scipy LSODA over a plain-Python rhs),
+``accuracy`` (the fast path against scipy Radau at rtol 1e-10), ``sweep``
 (1,000 cases on 2 processes), ``dask`` (Monte Carlo on a local Dask cluster, 1 against 2
 workers), ``server`` (REST latency and throughput, 20 live clients, cold start of
 ``apu-servo serve``). Everything binds to 127.0.0.1 and every phase is bounded in time; the
@@ -121,6 +122,32 @@ def _timeit1(f: Callable[[], Any], n: int) -> list[float]:
         f()
         out.append(time.perf_counter() - t0)
     return out
+
+
+# --- accuracy of the fast path -------------------------------------------------------------------
+def bench_accuracy(args: argparse.Namespace) -> None:
+    """The fast path against the tight reference of issue 5 (scipy Radau, rtol 1e-10), as in
+    tests/test_fast_accuracy.py: the largest difference at any sample, beside its tolerance."""
+    from model import Scenario, ServoParams, simulate
+
+    print("\n[accuracy] fast path (Rodas4, rtol 1e-6) against scipy Radau at rtol 1e-10, paper preset, 3 s")
+    p = ServoParams()
+    for kind in ("feedforward_step", "angle_step"):
+        sc = Scenario(kind=kind, target="80 deg", t_end=3.0)
+        solver = sc.solver.model_copy(update={"method": "Radau", "rtol": 1e-10})
+        tight = sc.model_copy(update={"solver": solver})
+        fast, ref = simulate(p, sc), simulate(p, tight)
+        dp2 = float(np.max(np.abs(fast["p2"] - ref["p2"])))
+        dth = float(np.degrees(np.max(np.abs(fast["theta"] - ref["theta"]))))
+        for label, err, tol, unit in (("p2", dp2, 50.0, "Pa"), ("theta", dth, 0.02, "deg")):
+            verdict = "met" if err <= tol else "NOT met"
+            row(
+                f"{kind}: largest |difference| in {label}",
+                f"{err:.2g} {unit}",
+                f"{tol:g} {unit} allowed",
+                f"{tol / max(err, 1e-300):.0f}x",
+                f"{verdict} (<= {tol:g} {unit})",
+            )
 
 
 # --- a 1,000-case sweep -------------------------------------------------------------------------
@@ -283,7 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="10,000 Monte Carlo cases, shorter server loads")
     ap.add_argument("--mc-cases", type=int, default=None, help="Monte Carlo cases (default 100,000)")
-    ap.add_argument("--only", default="single,sweep,dask,server", help="comma-separated sections")
+    ap.add_argument("--only", default="single,accuracy,sweep,dask,server", help="comma-separated sections")
     ap.add_argument("--single-seconds", type=float, default=None, help="time spent on each single figure")
     args = ap.parse_args(argv)
     if args.mc_cases is None:
@@ -300,7 +327,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(f"  {'figure':<52} {'value':>14} {'baseline':>16} {'ratio':>9}  target")
     t0 = time.perf_counter()
-    sections = {"single": bench_single, "sweep": bench_sweep, "dask": bench_dask, "server": bench_server}
+    sections = {
+        "single": bench_single,
+        "accuracy": bench_accuracy,
+        "sweep": bench_sweep,
+        "dask": bench_dask,
+        "server": bench_server,
+    }
     for name in args.only.split(","):
         sections[name.strip()](args)
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")

@@ -86,8 +86,8 @@ def bench_cold_start(row: Callable[..., None]) -> None:
     row(
         "cold start: first POST /api/simulate after ready",
         f"{first * 1e3:.0f} ms",
-        "",
-        "",
+        "2 s target",
+        f"{2.0 / first:.0f}x",
         f"{verdict} (<= 2 s)",
     )
     row("  from spawning 'apu-servo serve' to /api/health", f"{t_ready:.2f} s", "", "", "")
