@@ -278,7 +278,7 @@ def profile_value(t, P, times, values):
         if t >= t0:
             return P[I_PROF_OFF] + P[I_PROF_AMP] * math.sin(2 * math.pi * P[I_PROF_FREQ] * (t - t0))
         return P[I_PROF_OFF]
-    return np.interp(t, times, values)
+    return interp(t, times, values)
 
 
 @njit(cache=True, inline="always")

@@ -480,7 +480,7 @@ def warm_up() -> None:
     """Run a short simulation so that the compiled code is loaded (or compiled and cached).
 
     The compiled functions are cached on disk (numba ``cache=True``): a process that finds the
-    cache loads them in a fraction of a second, one that does not compiles them (about 15 s).
+    cache loads them in a fraction of a second, one that does not compiles them (20-25 s).
     A server calls this at start-up so that its first request does not pay either.
     """
     simulate(ServoParams(), Scenario(kind="angle_step", t_end=0.05))
