@@ -21,6 +21,18 @@ from .scenario import Scenario
 from .system import ModelError
 from .units import UnitError, to_si
 
+# The paper's Section 4.2 studies (one home: the report, the page's Studies tab and the API read it):
+# the swept parameter, its values (SI) and what is held while it varies.
+PAPER_STUDIES: dict[str, dict[str, Any]] = {
+    "d1": {"values": (0.25e-3, 0.5e-3, 0.75e-3, 1.0e-3, 1.25e-3), "hold": ("n",), "reference": 1.0e-3},
+    "V": {"values": (25e-6, 50e-6, 75e-6, 100e-6, 125e-6), "hold": (), "reference": 50e-6},
+    "T2": {
+        "values": tuple(273.15 + c for c in (30.0, 80.0, 130.0, 180.0, 230.0)),
+        "hold": (),
+        "reference": 453.15,
+    },
+}
+
 
 def _si(name: str, value: Any, *, delta: bool = False) -> float:
     meta = field_meta(ServoParams, name)
