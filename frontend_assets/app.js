@@ -8,25 +8,16 @@
 
 const $ = (sel) => document.querySelector(sel);
 const $$ = (sel) => Array.from(document.querySelectorAll(sel));
-const DEG = Math.PI / 180;
 const COLORS = ["#1f6feb", "#d9822b", "#2e7d32", "#8e24aa", "#c62828", "#00838f", "#6d4c41", "#5d6d7e"];
+// the plotted series and their titles; the units come from GET /api/params
 const PLOTS = [
-  { key: "p2", title: "p2, control-chamber pressure", unit: "kPa gauge" },
-  { key: "y", title: "y, piston stroke", unit: "mm" },
-  { key: "v", title: "v, piston speed", unit: "mm/s" },
-  { key: "theta", title: "theta, plate opening", unit: "deg" },
-  { key: "current", title: "current, torque motor", unit: "mA" },
+  { key: "p2", title: "p2, control-chamber pressure" },
+  { key: "y", title: "y, piston stroke" },
+  { key: "v", title: "v, piston speed" },
+  { key: "theta", title: "theta, plate opening" },
+  { key: "current", title: "current, torque motor" },
 ];
 const SERIES_WANTED = ["p2", "y", "v", "theta", "current", "setpoint", "F", "gap"];
-const GROUPS = [
-  ["Supply and gas", ["p1", "p0", "T2", "T0", "C1", "k", "R"]],
-  ["Restrictions", ["d1", "d2", "lc0"]],
-  ["Chamber", ["V", "chamber", "n_poly"]],
-  ["Piston and spring", ["A1", "A01", "my", "ky", "preload", "By", "friction", "Fc", "Fs", "v_stribeck", "v_smooth"]],
-  ["Linkage", ["l1", "l2", "b0", "g0", "stroke"]],
-  ["Torque motor", ["tm_a0", "tm_b0", "tm_c0", "tau_tm", "i_max"]],
-  ["Aerodynamic load", ["load_scale", "a1", "b1", "c1", "a2", "b2", "c2", "a3", "b3", "c3"]],
-];
 
 const S = {
   meta: null, sid: null, sceneWs: null, sceneClients: 0,
@@ -35,14 +26,21 @@ const S = {
   plots: [], busy: false, live: null, liveBuf: null, demo: -1,
 };
 
-// --- units ----------------------------------------------------------------------------------------
-const FACTORS = { mm: 1e3, mL: 1e6, kPa: 1e-3, ms: 1e3, "mm/s": 1e3, "kN/m": 1e-3, "mm^2": 1e6, mA: 1e3,
-  deg: 1 / DEG, "mA/deg": 1e3 * DEG, "mA*s/deg": 1e3 * DEG, "mA/(deg*s)": 1e3 * DEG, "g/s": 1e3 };
-function toDisplay(v, disp) {
+// --- units: every conversion is the server's (display = si * display_scale + display_offset) -----
+function toDisplay(v, row) {
   if (v === null || v === undefined) return null;
-  if (disp === "degC") return v - 273.15;
-  return v * (FACTORS[disp] ?? 1);
+  return v * (row.display_scale ?? 1) + (row.display_offset ?? 0);
 }
+function fromDisplay(v, row) { return (v - (row.display_offset ?? 0)) / (row.display_scale ?? 1); }
+/** The conversion of a series in a run: a gauge unit is relative to the run's own ambient (p0). */
+function seriesConv(key, params) {
+  const row = (S.meta && S.meta.series[key]) || {};
+  const scale = row.display_scale ?? 1;
+  const ref = row.gauge_reference && params ? params[row.gauge_reference] : undefined;
+  return { scale, offset: ref !== undefined ? -ref * scale : (row.display_offset ?? 0) };
+}
+function seriesUnit(key) { return (S.meta && S.meta.series[key] && S.meta.series[key].display_unit) || ""; }
+function seriesValue(v, conv) { return v == null ? null : v * conv.scale + conv.offset; }
 function fmt(v, digits = 4) {
   if (v === null || v === undefined || !Number.isFinite(v)) return "";
   const r = Number(v.toPrecision(digits));
@@ -114,8 +112,8 @@ function buildPanel() {
   box.innerHTML = "";
   const byName = Object.fromEntries(paramRows().map((r) => [r.name, r]));
   const placed = new Set();
-  const groups = GROUPS.map(([title, names]) => [title, names.filter((n) => byName[n])]);
-  const rest = paramRows().map((r) => r.name).filter((n) => !GROUPS.some(([, ns]) => ns.includes(n)));
+  const groups = S.meta.groups.map((title) => [title, paramRows().filter((r) => r.group === title).map((r) => r.name)]);
+  const rest = paramRows().filter((r) => !S.meta.groups.includes(r.group)).map((r) => r.name);
   if (rest.length) groups.push(["Other", rest]);
   for (const [title, names] of groups) {
     const g = document.createElement("div"); g.className = "group";
@@ -145,14 +143,14 @@ function buildPanel() {
     }
     box.appendChild(g);
   }
+  // the page's scenario forms, of the kinds the model has
+  for (const o of $$("#sc-kind option")) if (!S.meta.scenario_kinds.includes(o.value)) o.remove();
   setPreset("paper");
 }
 
-/** The controller's gains, from the scenario schema's Controller definition (display units). */
+/** The controller's gains, from the served controller fields (display units). */
 function controllerDefs() {
-  const defs = (S.meta.scenario_schema && S.meta.scenario_schema.$defs) || {};
-  const props = (defs.Controller && defs.Controller.properties) || {};
-  return Object.entries(props).map(([name, p]) => ({ name, ...p }));
+  return (S.meta.controller || []).map((d) => ({ ...d, type: typeof d.default === "boolean" ? "boolean" : "number" }));
 }
 function buildController() {
   const box = $("#ctrl-fields");
@@ -162,7 +160,7 @@ function buildController() {
     row.title = `${d.description || ""}${d.display_range ? ` allowed ${d.display_range[0]} .. ${d.display_range[1]} ${d.display_unit}` : ""}`;
     let input;
     if (d.type === "boolean") { input = document.createElement("input"); input.type = "checkbox"; input.checked = !!d.default; }
-    else { input = document.createElement("input"); input.type = "text"; input.value = fmt(toDisplay(d.default, d.display_unit), 4); }
+    else { input = document.createElement("input"); input.type = "text"; input.value = fmt(toDisplay(d.default, d), 4); }
     input.id = "c-" + d.name; input.dataset.scenario = d.name; input.dataset.default = d.type === "boolean" ? String(!!d.default) : input.value;
     input.addEventListener("change", () => { input.classList.remove("bad"); input.classList.toggle("changed", ctrlValue(input) !== input.dataset.default); autoRun(); });
     row.innerHTML = `<label class="pname" for="c-${d.name}">${d.name}</label>`;
@@ -198,7 +196,7 @@ function resetController() {
 function displayValueOf(r, si) {
   if (r.choices && r.choices.length) return si ?? "";
   if (si === null || si === undefined) return "";
-  return fmt(toDisplay(si, r.display_unit), 6);
+  return fmt(toDisplay(si, r), 6);
 }
 function setPreset(name) {
   $("#preset").value = name;
@@ -359,14 +357,8 @@ function clearCompare() { S.kept = []; if (S.run) S.runColor = COLORS[0]; drawPl
 
 // --- plots ----------------------------------------------------------------------------------------
 function displaySeries(res, key) {
-  const s = res.series, p0 = (res.params && res.params.p0) || 101325;
-  const a = s[key] || [];
-  switch (key) {
-    case "p2": return a.map((v) => v == null ? null : (v - p0) / 1e3);
-    case "y": case "v": case "current": return a.map((v) => v == null ? null : v * 1e3);
-    case "theta": case "setpoint": return a.map((v) => v == null ? null : v / DEG);
-    default: return a;
-  }
+  const conv = seriesConv(key, res.params);
+  return (res.series[key] || []).map((v) => seriesValue(v, conv));
 }
 function interpOnto(t, tx, ya) {
   const out = new Array(t.length); let j = 0;
@@ -409,7 +401,7 @@ function drawPlots(liveData) {
       }
     }
     const u = new uPlot({
-      title: `${spec.title} (${spec.unit})`, width: plotWidth(), height: h,
+      title: `${spec.title} (${seriesUnit(spec.key)})`, width: plotWidth(), height: h,
       legend: { show: false }, cursor: { drag: { x: false, y: false }, sync: { key: "apu" } },
       scales: { x: { time: false } },
       axes: [{ label: "", size: 28 }, { size: 52, space: 16 }],
@@ -443,14 +435,16 @@ function valueAt(key, t) {
   const f = (t - tt[lo]) / (tt[hi] - tt[lo]);
   return a[lo] + f * (a[hi] - a[lo]);
 }
+/** "theta 80.0 deg   p2 62.0 kPa gauge   y 40.0 mm": the clock's readout, in the served units. */
+function readout(get, params, keys = ["theta", "p2", "y"]) {
+  return keys.map((k) => `${k} ${fmt1(seriesValue(get(k), seriesConv(k, params)))} ${seriesUnit(k)}`).join("   ");
+}
+function fmt1(v) { return v == null || !Number.isFinite(v) ? "" : v.toFixed(1); }
 function setTime(t, { send = true } = {}) {
   S.t = Math.min(Math.max(t, 0), S.tEnd);
   $("#scrub").value = String(Math.round(1000 * S.t / (S.tEnd || 1)));
   let txt = `t = ${S.t.toFixed(3)} s`;
-  if (S.run) {
-    const p0 = S.run.params ? S.run.params.p0 : 101325;
-    txt += `   theta ${(valueAt("theta", S.t) / DEG).toFixed(1)} deg   p2 ${((valueAt("p2", S.t) - p0) / 1e3).toFixed(1)} kPa g   y ${(valueAt("y", S.t) * 1e3).toFixed(1)} mm`;
-  }
+  if (S.run) txt += "   " + readout((k) => valueAt(k, S.t), S.run.params);
   $("#clock").textContent = txt;
   updateCursor();
   if (send) sendTime(true);
@@ -551,8 +545,9 @@ function startLive() {
   const ws = new WebSocket(wsUrl(`/api/live?preset=${encodeURIComponent($("#preset").value)}&speed=1`));
   S.live = ws;
   S.liveBuf = { t: [], p2: [], y: [], v: [], theta: [], current: [], setpoint: [] };
-  let lastPlot = 0, lastScene = 0, p0 = presetValues($("#preset").value).p0;
-  if (params.p0 !== undefined) p0 = Number(String(params.p0).split(" ")[0]) * 1e3;
+  let lastPlot = 0, lastScene = 0;
+  const liveParams = paramsSI(params);
+  const conv = Object.fromEntries(["p2", "y", "v", "theta", "current", "setpoint"].map((k) => [k, seriesConv(k, liveParams)]));
   $("#live-toggle").textContent = "Stop live";
   ws.onopen = () => {
     if (Object.keys(params).length) ws.send(JSON.stringify({ type: "params", values: params }));
@@ -566,8 +561,8 @@ function startLive() {
     if (m.type === "error") { say("Live: " + errorText(0, m), "error"); return; }
     if (m.type !== "state") return;
     const b = S.liveBuf;
-    b.t.push(m.t); b.p2.push((m.p2 - p0) / 1e3); b.y.push(m.y * 1e3); b.v.push(m.v * 1e3);
-    b.theta.push(m.theta / DEG); b.current.push(m.current * 1e3); b.setpoint.push(m.setpoint == null ? null : m.setpoint / DEG);
+    b.t.push(m.t);
+    for (const k of ["p2", "y", "v", "theta", "current", "setpoint"]) b[k].push(seriesValue(m[k], conv[k]));
     while (b.t.length && b.t[0] < m.t - 10) for (const k in b) b[k].shift();
     const now = performance.now();
     if (now - lastScene > 33) { lastScene = now; sceneSend({ type: "state", t: m.t, theta: m.theta, p2: m.p2, y: m.y, current: m.current, setpoint: m.setpoint }); }
@@ -577,13 +572,22 @@ function startLive() {
         const d = [b.t, b[p.key]]; if (p.key === "theta") d.push(b.setpoint);
         p.u.setData(d);
       }
-      $("#live-readout").textContent = `t ${m.t.toFixed(2)} s  theta ${(m.theta / DEG).toFixed(1)} deg  p2 ${((m.p2 - p0) / 1e3).toFixed(1)} kPa g  i ${(m.current * 1e3).toFixed(1)} mA`;
-      $("#clock").textContent = `live t = ${m.t.toFixed(2)} s   theta ${(m.theta / DEG).toFixed(1)} deg   p2 ${((m.p2 - p0) / 1e3).toFixed(1)} kPa g   y ${(m.y * 1e3).toFixed(1)} mm`;
+      $("#live-readout").textContent = `t ${m.t.toFixed(2)} s   ` + readout((k) => m[k], liveParams, ["theta", "p2", "current"]);
+      $("#clock").textContent = `live t = ${m.t.toFixed(2)} s   ` + readout((k) => m[k], liveParams);
     }
   };
   ws.onclose = (ev) => {
     if (S.live === ws) { S.live = null; $("#live-toggle").textContent = "Start live"; if (ev.code !== 1000 && ev.code !== 1005) say(`Live session closed (${ev.code}${ev.reason ? ": " + ev.reason : ""}).`, "error"); }
   };
+}
+/** The live run's parameters in SI: the preset's values with the typed overrides read back. */
+function paramsSI(overridesDisplay) {
+  const out = { ...presetValues($("#preset").value) };
+  for (const r of paramRows()) {
+    const el = document.getElementById("p-" + r.name);
+    if (el && r.name in overridesDisplay && !(r.choices && r.choices.length)) out[r.name] = fromDisplay(Number(el.value), r);
+  }
+  return out;
 }
 function stopLive() {
   if (!S.live) return;
@@ -610,7 +614,8 @@ async function runStudy(kind) {
   let base;
   try { base = { preset: $("#preset").value, params: overrides() }; } catch (e) { say(e.message, "error"); return; }
   const prog = $("#study-progress");
-  const p0v = presetValues(base.preset).p0;
+  const si = paramsSI(base.params);
+  const cv = (key) => { const c = seriesConv(key, si); return (a) => a.map((v) => seriesValue(v, c)); };
   try {
     if (["flapper", "actuator", "n_family"].includes(kind)) {
       prog.textContent = `computing the ${kind} curve ...`;
@@ -618,44 +623,32 @@ async function runStudy(kind) {
       const col = c.columns;
       if (kind === "flapper") {
         showStudy("Flapper valve: static p2 against the nozzle-baffle gap (Q1 = Q2)", "gap (mm)", "p2 (kPa gauge)",
-          col.gap.map((v) => v * 1e3), [col.p2_of_gap.map((v) => v == null ? null : (v - p0v) / 1e3)], ["p2"],
+          cv("gap")(col.gap), [cv("p2")(col.p2_of_gap)], ["p2"],
           `n = ${fmt(c.notes.n, 3)}. A smaller gap (more current) throttles the outflow and raises p2.`);
       } else if (kind === "actuator") {
         showStudy("Actuator: the chamber pressure that holds each opening", "theta (deg)", "p2 (kPa gauge)",
-          col.theta.map((v) => v / DEG), [col.p2.map((v) => (v - p0v) / 1e3)], ["holding p2"],
-          `The holding pressure peaks at ${fmt((c.notes.peak_p2 - p0v) / 1e3, 3)} kPa gauge near ${fmt(c.notes.peak_theta / DEG, 3)} deg and falls beyond: past the peak a constant pressure cannot hold the plate (the open loop snaps).`);
+          cv("theta")(col.theta), [cv("p2")(col.p2)], ["holding p2"],
+          `The holding pressure peaks at ${fmt(cv("p2")([c.notes.peak_p2])[0], 3)} kPa gauge near ${fmt(cv("theta")([c.notes.peak_theta])[0], 3)} deg and falls beyond: past the peak a constant pressure cannot hold the plate (the open loop snaps).`);
       } else {
         const keys = Object.keys(col).filter((k) => k.startsWith("p2_"));
         showStudy("Flapper valve curves for several throttling ratios n (d2 scaled)", "gap (mm)", "p2 (kPa gauge)",
-          col.gap.map((v) => v * 1e3), keys.map((k) => col[k].map((v) => v == null ? null : (v - p0v) / 1e3)), keys.map((k) => "n = " + k.slice(4)),
+          cv("gap")(col.gap), keys.map((k) => cv("p2")(col[k])), keys.map((k) => "n = " + k.slice(4)),
           "A small n spreads p2 between its limits and bends the curve; a large n narrows the range over which the plate can be controlled.");
       }
       prog.textContent = "";
       say(`Study done: ${kind}.`, "ok");
       return;
     }
-    const v = presetValues(base.preset);
-    let cases = [], labels = [];
-    if (kind === "sweep_d1") {
-      const lc0 = v.lc0, d1_0 = v.d1, d2_0 = v.d2, n = d1_0 * d1_0 / (4 * d2_0 * lc0);
-      for (const d1 of [0.25, 0.5, 0.75, 1.0, 1.25]) { const d1m = d1 * 1e-3; cases.push({ d1: d1m, d2: d1m * d1m / (4 * n * lc0) }); labels.push(`d1 = ${d1} mm`); }
-    } else if (kind === "sweep_V") {
-      for (const V of [25, 50, 75, 100, 125]) { cases.push({ V: `${V} mL` }); labels.push(`V = ${V} mL`); }
-    } else {
-      for (const T of [30, 80, 130, 180, 230]) { cases.push({ T2: `${T} degC` }); labels.push(`T2 = ${T} degC`); }
-    }
-    const results = [], failures = [];
-    for (let i = 0; i < cases.length; i++) {
-      prog.textContent = `case ${i + 1} of ${cases.length}: ${labels[i]} ...`;
-      try {
-        results.push(await api("/api/simulate", { preset: base.preset, params: { ...base.params, ...cases[i] },
-          scenario: { kind: "feedforward_step", target: "80 deg", t_end: 3 }, output: { n_points: 301, series: ["p2", "theta"] } }));
-      } catch (e) {
-        if (e.status !== 422) throw e;
-        // a case the valve cannot do (e.g. 80 deg out of reach): say so, keep the others
-        results.push(null); failures.push(`${labels[i]}: ${e.message.replace(/^Bad value: /, "")}`);
-      }
-    }
+    // the paper's study (values and what is held: GET /api/params), one job of the server
+    const name = kind.slice(6), study = S.meta.paper_studies[name];
+    const row = paramRows().find((r) => r.name === name);
+    const labels = study.values.map((v) => `${name} = ${fmt(toDisplay(v, row), 4)} ${row.display_unit}`);
+    prog.textContent = `${labels.length} cases: ${labels.join(", ")} ...`;
+    const rows = await runJob({ kind: "sweep", preset: base.preset, params: base.params, vary: { [name]: study.values },
+      hold: study.hold, with_series: true, scenario: { kind: "feedforward_step", target: "80 deg", t_end: 3 } }, prog);
+    const results = rows.map((r) => (r.ok ? { series: r.series, params: si, metrics: { p2: { settling_time_2pct: r["p2.settling_time_2pct"] } } } : null));
+    const failures = [];
+    rows.forEach((r, i) => { if (!r.ok) failures.push(`${labels[i]}: ${String(r.error || "").replace(/^Bad value: /, "")}`); });
     const ok = results.filter((r) => r);
     if (!ok.length) throw new Error("No case of the study could run: " + failures.join("; "));
     const t = ok[0].series.t;
@@ -668,6 +661,19 @@ async function runStudy(kind) {
   } catch (e) { prog.textContent = ""; markBad(e); say(e.message, "error"); }
 }
 
+/** Submit a job, follow its progress, return its rows (in case order, with their series). */
+async function runJob(body, prog) {
+  const job = await api("/api/jobs", body);
+  for (;;) {
+    const st = await api(job.links.self, null, { method: "GET" });
+    prog.textContent = `case ${st.progress.done} of ${st.progress.total} ...`;
+    if (st.state === "done") break;
+    if (st.state === "failed" || st.state === "cancelled") throw new Error(`The study's job ${st.state}: ${st.error || ""}`);
+    await new Promise((r) => setTimeout(r, 250));
+  }
+  return (await api(job.links.results + "?series=true", null, { method: "GET" })).rows;
+}
+
 // --- table ----------------------------------------------------------------------------------------
 function renderTable() {
   const rows = [...S.kept.map((k) => ({ res: k.res, label: k.label, color: k.color })), ...(S.run && !S.kept.some((k) => k.res === S.run) ? [{ res: S.run, label: S.runLabel, color: S.runColor }] : [])];
@@ -675,7 +681,7 @@ function renderTable() {
   $("#metrics tbody").innerHTML = rows.map((r) => {
     const m = r.res.metrics || {}, p = m.p2 || {}, th = m.theta || {};
     return `<tr><td><span class="swatch" style="background:${r.color}"></span></td><td>${escapeHtml(r.label)}</td>` +
-      `<td>${s(p.settling_time_2pct)} s</td><td>${s(p.t63)} s</td><td>${s(th.final_value == null ? null : th.final_value / DEG, 1)} deg</td>` +
+      `<td>${s(p.settling_time_2pct)} s</td><td>${s(p.t63)} s</td><td>${s(seriesValue(th.final_value, seriesConv("theta")), 1)} ${seriesUnit("theta")}</td>` +
       `<td>${s(th.settling_time_2pct)} s</td><td>${s(th.overshoot_pct, 1)} %</td></tr>`;
   }).join("");
 }

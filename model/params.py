@@ -30,6 +30,17 @@ from .units import UnitError, from_si, to_si
 
 DEG = math.pi / 180.0
 
+# The headings the parameters are shown under, in their order (each field names its own).
+GROUPS: tuple[str, ...] = (
+    "Supply and gas",
+    "Restrictions",
+    "Chamber",
+    "Piston and spring",
+    "Linkage",
+    "Torque motor",
+    "Aerodynamic load",
+)
+
 
 def _q(
     default: Any,
@@ -40,9 +51,13 @@ def _q(
     description: str,
     *,
     nullable: bool = False,
+    group: str | None = None,
 ) -> Any:
-    """A physical field: its SI unit, display unit, range and description live in the schema."""
+    """A physical field: its SI unit, display unit, range and description live in the schema;
+    ``group`` is the heading it is shown under (one of :data:`GROUPS`)."""
     extra: dict[str, Any] = {"unit": unit, "display_unit": display}
+    if group is not None:
+        extra["group"] = group
     if lo is not None:
         extra["minimum"] = lo
     if hi is not None:
@@ -61,10 +76,37 @@ def _disp(v: float, unit: str, display: str) -> float:
         return v
 
 
+def display_conversion(unit: str, display: str) -> tuple[float, float]:
+    """``(scale, offset)`` with ``display = si * scale + offset`` (pint, the project's gauge rule).
+
+    >>> display_conversion("m", "mm")
+    (1000.0, 0.0)
+    >>> display_conversion("K", "degC")
+    (1.0, -273.15)
+    """
+    try:
+        offset = from_si(0.0, unit, display)
+        scale = from_si(1.0, unit, display) - offset
+    except Exception:  # display unit unknown to the unit library: shown in SI
+        return 1.0, 0.0
+    return float(f"{scale:.12g}"), float(f"{offset:.12g}")
+
+
 def field_meta(model: type[BaseModel], name: str) -> dict[str, Any]:
     """The unit, display unit and range of a field (empty for non-physical fields)."""
     extra = model.model_fields[name].json_schema_extra
-    return dict(extra) if isinstance(extra, dict) else {}
+    if not isinstance(extra, dict):
+        return {}
+    meta = dict(extra)
+    meta.pop("group", None)
+    return meta
+
+
+def field_group(model: type[BaseModel], name: str) -> str | None:
+    """The heading a field is shown under (see :data:`GROUPS`), or None."""
+    extra = model.model_fields[name].json_schema_extra
+    group = extra.get("group") if isinstance(extra, dict) else None
+    return group if isinstance(group, str) else None
 
 
 def check_physical(model: type[BaseModel], name: str, value: Any, *, parse: bool) -> Any:
@@ -151,8 +193,11 @@ class ServoParams(_Physical):
         1000e3,
         "Supply pressure from the reducing valve, absolute. Not given by the paper: "
         "calibrated so that the baseline p2 settling time is 0.632 s (C1 = 0.55).",
+        group="Supply and gas",
     )
-    p0: float = _q(101.325e3, "Pa", "kPa", 50e3, 110e3, "Ambient pressure the nozzle vents to.")
+    p0: float = _q(
+        101.325e3, "Pa", "kPa", 50e3, 110e3, "Ambient pressure the nozzle vents to.", group="Supply and gas"
+    )
     T2: float = _q(
         453.15,
         "K",
@@ -160,6 +205,7 @@ class ServoParams(_Physical):
         200.0,
         700.0,
         "Gas temperature in the control chamber (supply temperature), Table 1: 180 degC.",
+        group="Supply and gas",
     )
     T0: float | None = _q(
         None,
@@ -169,15 +215,24 @@ class ServoParams(_Physical):
         700.0,
         "Supply gas temperature; follows T2 when not set (the paper's temperature study moves both).",
         nullable=True,
+        group="Supply and gas",
     )
     C1: float = _q(
-        0.55, "1", "1", 0.05, 1.0, "Discharge (flow) coefficient of both restrictions. Not given: calibrated."
+        0.55,
+        "1",
+        "1",
+        0.05,
+        1.0,
+        "Discharge (flow) coefficient of both restrictions. Not given: calibrated.",
+        group="Supply and gas",
     )
-    k: float = _q(1.4, "1", "1", 1.05, 1.7, "Adiabatic index of air.")
-    R: float = _q(287.0, "J/(kg K)", "J/(kg K)", 100.0, 5000.0, "Gas constant of air.")
+    k: float = _q(1.4, "1", "1", 1.05, 1.7, "Adiabatic index of air.", group="Supply and gas")
+    R: float = _q(
+        287.0, "J/(kg K)", "J/(kg K)", 100.0, 5000.0, "Gas constant of air.", group="Supply and gas"
+    )
     # --- restrictions ---------------------------------------------------------------------------
-    d1: float = _q(1.0e-3, "m", "mm", 0.05e-3, 5e-3, "Fixed orifice diameter, Table 1.")
-    d2: float = _q(2.8e-3, "m", "mm", 0.05e-3, 15e-3, "Nozzle diameter, Table 1.")
+    d1: float = _q(1.0e-3, "m", "mm", 0.05e-3, 5e-3, "Fixed orifice diameter, Table 1.", group="Restrictions")
+    d2: float = _q(2.8e-3, "m", "mm", 0.05e-3, 15e-3, "Nozzle diameter, Table 1.", group="Restrictions")
     lc0: float = _q(
         0.095e-3,
         "m",
@@ -185,56 +240,131 @@ class ServoParams(_Physical):
         0.01e-3,
         1e-3,
         "Baffle-nozzle gap reference at zero current, Table 1 (the gap is lc0 - xc).",
+        group="Restrictions",
     )
     # --- torque motor (Eq. 1, xc = a0 i^2 + b0 i + c0 written in SI) ---------------------------
     tm_a0: float = _q(
-        -2.424e-3, "m/A^2", "m/A^2", -1.0, 1.0, "Torque-motor fit, quadratic term (paper: -2.424e-6 mm/mA^2)."
+        -2.424e-3,
+        "m/A^2",
+        "m/A^2",
+        -1.0,
+        1.0,
+        "Torque-motor fit, quadratic term (paper: -2.424e-6 mm/mA^2).",
+        group="Torque motor",
     )
     tm_b0: float = _q(
-        1.166e-3, "m/A", "m/A", -1.0, 1.0, "Torque-motor fit, linear term (paper: 0.001166 mm/mA)."
+        1.166e-3,
+        "m/A",
+        "m/A",
+        -1.0,
+        1.0,
+        "Torque-motor fit, linear term (paper: 0.001166 mm/mA).",
+        group="Torque motor",
     )
     tm_c0: float = _q(
-        1.818e-6, "m", "mm", -1e-3, 1e-3, "Torque-motor fit, constant term (paper: 0.001818 mm)."
+        1.818e-6,
+        "m",
+        "mm",
+        -1e-3,
+        1e-3,
+        "Torque-motor fit, constant term (paper: 0.001818 mm).",
+        group="Torque motor",
     )
     tau_tm: float = _q(
-        0.0, "s", "ms", 0.0, 0.5, "Extension: first-order lag of the armature (0 = the paper's static fit)."
+        0.0,
+        "s",
+        "ms",
+        0.0,
+        0.5,
+        "Extension: first-order lag of the armature (0 = the paper's static fit).",
+        group="Torque motor",
     )
     i_max: float = _q(
-        0.1, "A", "mA", 1e-3, 0.1, "Largest torque-motor current; the controller's current limit."
+        0.1,
+        "A",
+        "mA",
+        1e-3,
+        0.1,
+        "Largest torque-motor current; the controller's current limit.",
+        group="Torque motor",
     )
     # --- chamber (Eqs. 5-7) --------------------------------------------------------------------
-    V: float = _q(50e-6, "m^3", "mL", 1e-6, 1e-3, "Rodless (control) chamber volume, Table 1.")
+    V: float = _q(
+        50e-6, "m^3", "mL", 1e-6, 1e-3, "Rodless (control) chamber volume, Table 1.", group="Chamber"
+    )
     chamber: Literal["isothermal", "polytropic"] = Field(
         "isothermal",
         description="'isothermal': the paper's fixed volume at T2 (Eq. 7). 'polytropic': "
         "extension, volume V + A1*y, exponent n_poly, gas temperature held at T2.",
+        json_schema_extra={"group": "Chamber"},
     )
     n_poly: float = _q(
-        1.4, "1", "1", 1.0, 1.7, "Polytropic exponent of the 'polytropic' chamber (1.4 = adiabatic)."
+        1.4,
+        "1",
+        "1",
+        1.0,
+        1.7,
+        "Polytropic exponent of the 'polytropic' chamber (1.4 = adiabatic).",
+        group="Chamber",
     )
     # --- piston and spring (Eq. 9) ---------------------------------------------------------------
-    A1: float = _q(3674.5e-6, "m^2", "mm^2", 1e-4, 0.05, "Piston area, rodless side, Table 1.")
-    A01: float = _q(3674.5e-6, "m^2", "mm^2", 0.0, 0.05, "Piston area, rod side (vented to p0), Table 1.")
-    my: float = _q(0.3, "kg", "kg", 0.01, 50.0, "Moving mass. Not given: assumed.")
-    ky: float = _q(2080.0, "N/m", "kN/m", 0.0, 1e6, "Return spring stiffness, Table 1.")
-    preload: float = _q(95.264, "N", "N", 0.0, 5000.0, "Spring preload ky*y0, Table 1.")
-    By: float = _q(2.0, "N s/m", "N s/m", 0.0, 1e4, "Viscous damping, Table 1.")
+    A1: float = _q(
+        3674.5e-6, "m^2", "mm^2", 1e-4, 0.05, "Piston area, rodless side, Table 1.", group="Piston and spring"
+    )
+    A01: float = _q(
+        3674.5e-6,
+        "m^2",
+        "mm^2",
+        0.0,
+        0.05,
+        "Piston area, rod side (vented to p0), Table 1.",
+        group="Piston and spring",
+    )
+    my: float = _q(0.3, "kg", "kg", 0.01, 50.0, "Moving mass. Not given: assumed.", group="Piston and spring")
+    ky: float = _q(
+        2080.0, "N/m", "kN/m", 0.0, 1e6, "Return spring stiffness, Table 1.", group="Piston and spring"
+    )
+    preload: float = _q(
+        95.264, "N", "N", 0.0, 5000.0, "Spring preload ky*y0, Table 1.", group="Piston and spring"
+    )
+    By: float = _q(2.0, "N s/m", "N s/m", 0.0, 1e4, "Viscous damping, Table 1.", group="Piston and spring")
     friction: Literal["smooth", "stribeck"] = Field(
         "smooth",
         description="'smooth': Coulomb friction Fc*tanh(v/v_smooth). 'stribeck': extension, "
         "Coulomb + Stribeck peak Fs decaying with v_stribeck, smoothed the same way.",
+        json_schema_extra={"group": "Piston and spring"},
     )
     Fc: float = _q(
-        8.25, "N", "N", 0.0, 1000.0, "Coulomb friction. Not given: chosen so the breakaway is 26 kPa gauge."
+        8.25,
+        "N",
+        "N",
+        0.0,
+        1000.0,
+        "Coulomb friction. Not given: chosen so the breakaway is 26 kPa gauge.",
+        group="Piston and spring",
     )
-    Fs: float = _q(12.0, "N", "N", 0.0, 1000.0, "Static (breakaway) friction of the Stribeck law.")
-    v_stribeck: float = _q(0.01, "m/s", "mm/s", 1e-4, 1.0, "Stribeck velocity.")
+    Fs: float = _q(
+        12.0,
+        "N",
+        "N",
+        0.0,
+        1000.0,
+        "Static (breakaway) friction of the Stribeck law.",
+        group="Piston and spring",
+    )
+    v_stribeck: float = _q(0.01, "m/s", "mm/s", 1e-4, 1.0, "Stribeck velocity.", group="Piston and spring")
     v_smooth: float = _q(
-        0.005, "m/s", "mm/s", 1e-5, 1.0, "Velocity scale of the smooth sign of the friction."
+        0.005,
+        "m/s",
+        "mm/s",
+        1e-5,
+        1.0,
+        "Velocity scale of the smooth sign of the friction.",
+        group="Piston and spring",
     )
     # --- linkage (Eq. 10) --------------------------------------------------------------------------
-    l1: float = _q(70.6e-3, "m", "mm", 5e-3, 0.5, "Connecting rod length, Table 1.")
-    l2: float = _q(25.3e-3, "m", "mm", 2e-3, 0.3, "Crank length, Table 1.")
+    l1: float = _q(70.6e-3, "m", "mm", 5e-3, 0.5, "Connecting rod length, Table 1.", group="Linkage")
+    l2: float = _q(25.3e-3, "m", "mm", 2e-3, 0.3, "Crank length, Table 1.", group="Linkage")
     b0: float = _q(
         13.0 * DEG,
         "rad",
@@ -243,6 +373,7 @@ class ServoParams(_Physical):
         80 * DEG,
         "Crank angle to the duct axis, valve closed. Not given: chosen so 62 kPa gauge "
         "holds 80 deg and the rod never locks.",
+        group="Linkage",
     )
     g0: float = _q(
         35.09 * DEG,
@@ -251,22 +382,60 @@ class ServoParams(_Physical):
         0.0,
         85 * DEG,
         "Rod angle to the stroke axis, valve closed. Not given: chosen with b0.",
+        group="Linkage",
     )
     stroke: float | None = _q(
-        None, "m", "mm", 1e-3, 0.5, "Piston stroke; y(90 deg) from the linkage when not set.", nullable=True
+        None,
+        "m",
+        "mm",
+        1e-3,
+        0.5,
+        "Piston stroke; y(90 deg) from the linkage when not set.",
+        nullable=True,
+        group="Linkage",
     )
     # --- aerodynamic load fit (Eq. 12), F = sum a_i sin(b_i*theta_deg + c_i) -----------------------
-    a1: float = _q(54.9, "N", "N", -1e4, 1e4, "Load fit amplitude 1.")
-    b1: float = _q(0.03511, "1/deg", "1/deg", -10.0, 10.0, "Load fit frequency 1 (theta in deg).")
-    c1: float = _q(-0.2753, "rad", "rad", -10.0, 10.0, "Load fit phase 1.")
-    a2: float = _q(7.865, "N", "N", -1e4, 1e4, "Load fit amplitude 2.")
-    b2: float = _q(0.0946, "1/deg", "1/deg", -10.0, 10.0, "Load fit frequency 2 (theta in deg).")
-    c2: float = _q(1.458, "rad", "rad", -10.0, 10.0, "Load fit phase 2.")
-    a3: float = _q(0.8748, "N", "N", -1e4, 1e4, "Load fit amplitude 3.")
-    b3: float = _q(0.3466, "1/deg", "1/deg", -10.0, 10.0, "Load fit frequency 3 (theta in deg).")
-    c3: float = _q(-1.424, "rad", "rad", -10.0, 10.0, "Load fit phase 3.")
+    a1: float = _q(54.9, "N", "N", -1e4, 1e4, "Load fit amplitude 1.", group="Aerodynamic load")
+    b1: float = _q(
+        0.03511,
+        "1/deg",
+        "1/deg",
+        -10.0,
+        10.0,
+        "Load fit frequency 1 (theta in deg).",
+        group="Aerodynamic load",
+    )
+    c1: float = _q(-0.2753, "rad", "rad", -10.0, 10.0, "Load fit phase 1.", group="Aerodynamic load")
+    a2: float = _q(7.865, "N", "N", -1e4, 1e4, "Load fit amplitude 2.", group="Aerodynamic load")
+    b2: float = _q(
+        0.0946,
+        "1/deg",
+        "1/deg",
+        -10.0,
+        10.0,
+        "Load fit frequency 2 (theta in deg).",
+        group="Aerodynamic load",
+    )
+    c2: float = _q(1.458, "rad", "rad", -10.0, 10.0, "Load fit phase 2.", group="Aerodynamic load")
+    a3: float = _q(0.8748, "N", "N", -1e4, 1e4, "Load fit amplitude 3.", group="Aerodynamic load")
+    b3: float = _q(
+        0.3466,
+        "1/deg",
+        "1/deg",
+        -10.0,
+        10.0,
+        "Load fit frequency 3 (theta in deg).",
+        group="Aerodynamic load",
+    )
+    c3: float = _q(-1.424, "rad", "rad", -10.0, 10.0, "Load fit phase 3.", group="Aerodynamic load")
     load_scale: float = _q(
-        1.0, "1", "1", 0.0, 10.0, "Multiplies the aerodynamic load (0 = no air flow, cold test)."
+        1.0,
+        "1",
+        "1",
+        0.0,
+        10.0,
+        "Multiplies the aerodynamic load (0 = no air flow, cold test).",
+        group="Aerodynamic load",
     )
 
     # --- construction helpers ----------------------------------------------------------------------
@@ -365,8 +534,14 @@ def parameter_table(model: type[BaseModel] = ServoParams) -> list[dict[str, Any]
         meta = field_meta(model, name)
         value = getattr(defaults, name)
         row: dict[str, Any] = {"name": name, "default": value, "description": f.description}
+        group = field_group(model, name)
+        if group is not None:
+            row["group"] = group
         if meta:
             row.update(meta)
+            row["display_scale"], row["display_offset"] = display_conversion(
+                meta["unit"], meta["display_unit"]
+            )
             if isinstance(value, (int, float)):
                 row["default_display"] = _disp(value, meta["unit"], meta["display_unit"])
         else:
@@ -374,3 +549,14 @@ def parameter_table(model: type[BaseModel] = ServoParams) -> list[dict[str, Any]
             row["choices"] = list(getattr(ann, "__args__", ()))
         rows.append(row)
     return rows
+
+
+def _check_groups() -> None:
+    """Every parameter is shown under one of :data:`GROUPS` (checked at import)."""
+    for name in ServoParams.model_fields:
+        group = field_group(ServoParams, name)
+        if group not in GROUPS:
+            raise RuntimeError(f"ServoParams.{name} has group {group!r}; allowed: {', '.join(GROUPS)}")
+
+
+_check_groups()

@@ -27,6 +27,29 @@ SERIES: dict[str, tuple[str, str, str]] = {
 METRIC_SERIES = ("p2", "y", "theta")
 
 
+def series_table() -> dict[str, dict[str, Any]]:
+    """Every series with its unit, display unit, description and the display conversion
+    ``display = si * display_scale + display_offset``. A gauge display unit is relative to the
+    run's ambient pressure: ``gauge_reference`` names that parameter (``p0``), and the offset
+    served is the standard atmosphere's, the unit library's convention."""
+    from .params import display_conversion
+
+    out: dict[str, dict[str, Any]] = {}
+    for k, (unit, display, text) in SERIES.items():
+        scale, offset = display_conversion(unit, display)
+        row: dict[str, Any] = {
+            "unit": unit,
+            "display_unit": display,
+            "description": text,
+            "display_scale": scale,
+            "display_offset": offset,
+        }
+        if display.endswith(" gauge"):
+            row["gauge_reference"] = "p0"
+        out[k] = row
+    return out
+
+
 @dataclass(frozen=True)
 class SimResult:
     """A simulation's output on the requested time grid.

@@ -273,10 +273,25 @@ class Health(BaseModel):
 
 
 class ParamsOut(BaseModel):
-    parameters: list[dict[str, Any]]
+    parameters: list[dict[str, Any]] = Field(
+        description="Every parameter: name, default (SI), unit, display_unit, display_scale and "
+        "display_offset (display = si * scale + offset), range, group, description; choices of a "
+        "choice field."
+    )
+    groups: list[str] = Field(description="The parameters' groups, in the order they are shown.")
     presets: dict[str, dict[str, Any]]
-    series: dict[str, dict[str, str]]
+    series: dict[str, dict[str, Any]] = Field(
+        description="Every series: unit, display_unit, description, display_scale, display_offset "
+        "and, for a gauge display unit, gauge_reference (the parameter it is relative to)."
+    )
     scenario_schema: dict[str, Any]
+    controller: list[dict[str, Any]] = Field(description="The closed-loop controller's fields.")
+    scenario_kinds: list[str]
+    solver_methods: list[str]
+    static_curves: list[str]
+    paper_studies: dict[str, dict[str, Any]] = Field(
+        description="The paper's Section 4.2 studies: values (SI), hold and reference per parameter."
+    )
 
 
 class SimulateOut(BaseModel):
