@@ -137,10 +137,22 @@ def page(base_url: str):
         ctx.on("request", lambda r: foreign.append(r.url) if _foreign(r.url, base_url) else None)
         pg.foreign = foreign  # type: ignore[attr-defined]
         pg.set_default_timeout(60_000)
+        # record what the page sends over its scene channel (WS /dashboard/scene)
+        pg.add_init_script(SCENE_SPY)
         pg.goto(base_url + "/")
         yield pg
         ctx.close()
         browser.close()
+
+
+SCENE_SPY = """
+window.__sceneSent = [];
+const send = WebSocket.prototype.send;
+WebSocket.prototype.send = function (data) {
+  if (String(this.url).includes("/dashboard/scene")) window.__sceneSent.push(String(data));
+  return send.call(this, data);
+};
+"""
 
 
 def _foreign(url: str, base_url: str) -> bool:
@@ -397,6 +409,16 @@ def test_studies_one_click(page):
     assert "settling time" in page.inner_text("#study-caption")
     _shot(page, "7-study")
     page.click("button[data-tab='tab-params']")
+
+
+def test_scene_channel_carries_no_series(page):
+    """Every message the page sent its scene is a run's reference or the time: small, no series."""
+    sent = page.evaluate("window.__sceneSent")
+    kinds = {json.loads(m)["type"] for m in sent}
+    assert "show" in kinds and "time" in kinds, kinds
+    assert kinds <= {"show", "time"}, kinds
+    assert max(len(m) for m in sent) < 200, max(sent, key=len)
+    assert not any("series" in json.loads(m) for m in sent)
 
 
 def test_page_stayed_offline(page):

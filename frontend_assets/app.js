@@ -498,6 +498,9 @@ function openSceneChannel() {
       if (m.action === "play") setPlaying(true);
       else if (m.action === "pause") setPlaying(false);
       else if (m.action === "restart") { setTime(0); setPlaying(true); }
+    } else if (m.type === "error" && m.code === "run_not_cached") {
+      // the server no longer keeps this run: run it again (once), which puts it back
+      if (S.run && S.run.run === m.run && S.rerunOf !== m.run && !S.live) { S.rerunOf = m.run; runNow({ play: S.playing }); }
     } else if (m.type === "error") {
       $("#scene-status").textContent = "scene: " + m.detail;
       if (/not running/.test(m.detail)) ws.gaveUp = true;  // the server has no scene: stop trying
@@ -510,11 +513,10 @@ function openSceneChannel() {
   };
 }
 function sceneSend(msg) { if (S.sceneWs && S.sceneWs.readyState === 1) S.sceneWs.send(JSON.stringify(msg)); }
+/** Tell the scene which run to show: its reference in the server's run cache, and the time. */
 function sendRun() {
-  if (!S.run) return;
-  const s = S.run.series, ser = { t: s.t };
-  for (const k of ["theta", "p2", "y", "current", "F", "gap", "setpoint", "v"]) if (s[k]) ser[k] = s[k];
-  sceneSend({ type: "run", params: S.run.params, series: ser, t: S.t });
+  if (!S.run || !S.run.run) return;
+  sceneSend({ type: "show", run: S.run.run, t: S.t });
 }
 function sendTime(force) {
   const now = performance.now();
@@ -542,10 +544,11 @@ function startLive() {
   setPlaying(false);
   let params;
   try { params = overrides(); } catch (e) { say(e.message, "error"); return; }
-  const ws = new WebSocket(wsUrl(`/api/live?preset=${encodeURIComponent($("#preset").value)}&speed=1`));
+  // the live session feeds this page's scene itself (?scene=): no state goes back through the page
+  const ws = new WebSocket(wsUrl(`/api/live?preset=${encodeURIComponent($("#preset").value)}&speed=1&scene=${S.sid}`));
   S.live = ws;
   S.liveBuf = { t: [], p2: [], y: [], v: [], theta: [], current: [], setpoint: [] };
-  let lastPlot = 0, lastScene = 0;
+  let lastPlot = 0;
   const liveParams = paramsSI(params);
   const conv = Object.fromEntries(["p2", "y", "v", "theta", "current", "setpoint"].map((k) => [k, seriesConv(k, liveParams)]));
   $("#live-toggle").textContent = "Stop live";
@@ -565,7 +568,6 @@ function startLive() {
     for (const k of ["p2", "y", "v", "theta", "current", "setpoint"]) b[k].push(seriesValue(m[k], conv[k]));
     while (b.t.length && b.t[0] < m.t - 10) for (const k in b) b[k].shift();
     const now = performance.now();
-    if (now - lastScene > 33) { lastScene = now; sceneSend({ type: "state", t: m.t, theta: m.theta, p2: m.p2, y: m.y, current: m.current, setpoint: m.setpoint }); }
     if (now - lastPlot > 150) {
       lastPlot = now;
       for (const p of S.plots) {

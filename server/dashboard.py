@@ -16,8 +16,10 @@ Routes added here:
     checking the Origin. The relay tags the upstream connection with the browser's scene session so
     that each page gets its own scene (see :mod:`server.scene`).
 ``WS /dashboard/scene``
-    the page's side of its scene: the page sends the run it shows and the time it is at (or the live
-    state); the scene's own controls send commands back.
+    the page's side of its scene: the page sends the reference of the run it shows (a run the
+    server keeps in its :class:`server.scene.RunCache`) and the time it is at; the scene's own
+    controls send commands back. No series goes over it: the scene reads the run on the server,
+    and a live session (``WS /api/live?scene=<id>``) pushes its state to the scene itself.
 
 How a page and its viser client are linked: the page picks a random session id, puts it in the
 iframe's address (``/viser/?session=<id>``) and in a cookie ``apu_scene`` scoped to ``/viser``; the
@@ -32,7 +34,7 @@ import contextlib
 import json
 import logging
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -41,10 +43,12 @@ from urllib.parse import quote, urlsplit
 from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
+from .scene import RUN_NOT_CACHED, RunCache, RunNotCached
 from .settings import Settings
 
 ASSETS = (Path(__file__).resolve().parent.parent / "frontend_assets").resolve()
 SESSION_COOKIE = "apu_scene"
+MAX_SCENE_MESSAGE = 4096  # bytes: a reference and a time, never a series
 _SID = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
 log = logging.getLogger(__name__)
 
@@ -93,8 +97,36 @@ def _asset_path(path: str) -> Path:
     return target
 
 
+def run_cache(app: Any) -> RunCache | None:
+    """The app's cache of recent runs (set by :func:`setup`), or None."""
+    return getattr(app.state, "run_cache", None)
+
+
+def scene_feed(ws: WebSocket) -> Callable[[dict[str, Any] | None], None] | None:
+    """The scene a live session feeds: the page's session id in ``?scene=<id>``, or None.
+
+    The returned callable takes each live state (SI) and, with None, says the session ended.
+    """
+    hub = getattr(ws.app.state, "scene_hub", None)
+    sid = session_id(ws.query_params.get("scene"))
+    if hub is None or sid is None:
+        return None
+
+    def feed(state: dict[str, Any] | None) -> None:
+        s = hub.existing(sid)
+        if s is None:
+            return
+        if state is None:
+            s.live_ended()
+        else:
+            s.live_state(state)
+
+    return feed
+
+
 def setup(app: FastAPI, settings: Settings) -> None:
-    """Add the page's routes to ``app``."""
+    """Add the page's routes to ``app``, and the cache of recent runs the scene reads."""
+    app.state.run_cache = RunCache()
 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
@@ -193,13 +225,15 @@ async def _relay(ws: WebSocket, app: FastAPI, settings: Settings) -> None:
 
 
 async def _scene_channel(ws: WebSocket, app: FastAPI, settings: Settings) -> None:
-    """The page's link to its own scene: it sends its run, time and live state; gets commands back.
+    """The page's link to its own scene: it sends a run's reference and its clock; gets commands back.
 
-    Messages from the page (JSON): ``{"type": "run", "params": {...SI}, "series": {"t": [...],
-    "theta": [...], "p2": [...], "y": [...], "current": [...], "F": [...], "gap": [...]}}``,
-    ``{"type": "time", "t": 1.25}``, ``{"type": "state", "theta", "p2", "y", ...}`` (live mode).
-    To the page: ``{"type": "hello", "clients": n}`` when scene clients come and go, and
-    ``{"type": "command", "action": "play" | "pause" | "restart"}`` from the scene's own buttons.
+    Messages from the page (JSON, at most :data:`MAX_SCENE_MESSAGE` bytes): ``{"type": "show",
+    "run": "<reference from POST /api/simulate>", "t": 0.0}`` and ``{"type": "time", "t": 1.25}``.
+    To the page: ``{"type": "hello", "clients": n}`` when scene clients come and go,
+    ``{"type": "command", "action": "play" | "pause" | "restart"}`` from the scene's own buttons,
+    ``{"type": "error", "code": "run_not_cached", "run": ref, "detail": ...}`` for a reference the
+    server does not (or no longer) keep (the page runs again), and ``{"type": "error", "detail"}``
+    for a bad message.
     """
     if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
         await ws.close(code=1008, reason="origin not allowed")
@@ -243,12 +277,20 @@ async def _scene_channel(ws: WebSocket, app: FastAPI, settings: Settings) -> Non
     try:
         while True:
             raw = await ws.receive_text()
-            if len(raw) > 4_000_000:
-                await ws.send_json({"type": "error", "detail": "message too large (4 MB at most)"})
+            if len(raw) > MAX_SCENE_MESSAGE:
+                await ws.send_json(
+                    {"type": "error", "detail": f"message too large ({MAX_SCENE_MESSAGE} bytes at most)"}
+                )
                 continue
             try:
                 msg = json.loads(raw)
+                if not isinstance(msg, dict):
+                    raise TypeError("a message is a JSON object with a 'type'")
                 session.handle(msg)
+            except RunNotCached as exc:
+                await ws.send_json(
+                    {"type": "error", "code": RUN_NOT_CACHED, "run": exc.key, "detail": str(exc)}
+                )
             except (ValueError, TypeError, KeyError) as exc:
                 await ws.send_json({"type": "error", "detail": f"bad scene message: {exc}"})
     except WebSocketDisconnect:
@@ -282,7 +324,7 @@ def running(app: FastAPI, settings: Settings) -> Iterator[None]:
                 f"viser asked for port {settings.viser_port} on 127.0.0.1 but got {got} "
                 "(is another instance running?)"
             )
-        hub = SceneHub(server)
+        hub = SceneHub(server, run_cache(app))
         hub.start()
         app.state.viser_port = got
         app.state.scene_hub = hub

@@ -58,6 +58,7 @@ try:  # the compiled stepping of a hybrid state (model.system.advance), where th
 except ImportError:  # pragma: no cover
     _compiled_advance = None
 
+from .dashboard import scene_feed
 from .settings import Settings
 from .validation import complete, error_item
 
@@ -327,6 +328,7 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
     inbox: deque[Any] = deque()
     send_lock = asyncio.Lock()
     period = 1.0 / settings.live_rate_hz
+    feed = scene_feed(ws)  # scene hook: the page's 3D scene (?scene=<id>) gets each state
 
     async def send(msg: dict[str, Any]) -> None:
         async with send_lock:
@@ -411,6 +413,8 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
             for r in replies:
                 await send(r)
             await send(state)
+            if feed is not None:  # scene hook
+                feed(state)
             next_at += period
             delay = next_at - time.monotonic()
             if delay < -period:  # fell behind (slow host): keep the rate, do not burst
@@ -425,6 +429,8 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
+        if feed is not None:  # scene hook: the session ended
+            feed(None)
     for t in done:
         exc = t.exception()
         if exc is not None and not isinstance(exc, (WebSocketDisconnect, RuntimeError, ConnectionError)):

@@ -18,27 +18,112 @@ render thread reads them and draws every client whose inputs changed, inside ``c
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import itertools
+import json
 import logging
 import math
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
+from numpy.typing import NDArray
 
-from model import ServoParams
+from model import Scenario, ServoParams
 from model.aero import load_force
 from model.linkage import joints, y_of_theta
+from model.results import SimResult
 
 log = logging.getLogger(__name__)
 
 DUCT_R = 0.05  # duct bore / 2 (m); not a model parameter, drawn at a plausible 100 mm
 FPS = 30.0
 SERIES_KEYS = ("theta", "p2", "y", "current", "F", "gap", "setpoint", "v")
+RUN_NOT_CACHED = "run_not_cached"  # the scene channel's typed error: the page runs again
+
+
+def run_key(params: ServoParams, scenario: Scenario) -> str:
+    """The reference of a run: a digest of its parameters and scenario (the grid does not count)."""
+    text = json.dumps(
+        {"params": params.model_dump(), "scenario": scenario.model_dump()}, sort_keys=True, default=str
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+@dataclass(frozen=True)
+class CachedRun:
+    """What the scene needs of a run: its parameters and the series it draws (SI)."""
+
+    params: ServoParams
+    series: dict[str, NDArray[np.float64]]
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self.series.values())
+
+
+class RunCache:
+    """The recent runs, keyed by :func:`run_key`, a small LRU bounded in count and in bytes.
+
+    ``POST /api/simulate`` and the stream put their result here and return its reference; the
+    scene reads the run it shows from here, so the page sends only the reference and its clock.
+    """
+
+    def __init__(self, max_runs: int = 64, max_bytes: int = 64 * 2**20) -> None:
+        self.max_runs = max_runs
+        self.max_bytes = max_bytes
+        self._lock = threading.Lock()
+        self._runs: OrderedDict[str, CachedRun] = OrderedDict()
+        self._bytes = 0
+
+    def put(self, result: SimResult) -> str:
+        """Keep ``result`` (its scene series) and return its reference."""
+        key = run_key(result.params, result.scenario)
+        series = {"t": np.asarray(result.t, dtype=np.float64)}
+        for k in SERIES_KEYS:
+            if k in result.series:
+                series[k] = np.asarray(result.series[k], dtype=np.float64)
+        run = CachedRun(result.params, series)
+        with self._lock:
+            old = self._runs.pop(key, None)
+            if old is not None:
+                self._bytes -= old.nbytes
+            self._runs[key] = run
+            self._bytes += run.nbytes
+            while len(self._runs) > 1 and (len(self._runs) > self.max_runs or self._bytes > self.max_bytes):
+                _, dropped = self._runs.popitem(last=False)
+                self._bytes -= dropped.nbytes
+        return key
+
+    def get(self, key: str) -> CachedRun | None:
+        """The run of ``key`` (now the most recent), or None when it is not or no longer kept."""
+        with self._lock:
+            run = self._runs.get(key)
+            if run is not None:
+                self._runs.move_to_end(key)
+            return run
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._runs)
+
+    @property
+    def nbytes(self) -> int:
+        with self._lock:
+            return self._bytes
+
+
+class RunNotCached(LookupError):
+    """The page asked for a run the cache does not (or no longer) hold."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(f"run {key!r} is not (or no longer) kept by the server; run it again")
+        self.key = key
 
 
 # --- small geometry helpers -----------------------------------------------------------------------
@@ -525,7 +610,9 @@ class SceneSession:
     lock: threading.Lock = field(default_factory=threading.Lock)
     params: ServoParams = field(default_factory=ServoParams)
     geom_version: int = 0
-    run: dict[str, np.ndarray] | None = None
+    run: dict[str, NDArray[np.float64]] | None = None
+    run_key: str | None = None
+    runs: RunCache | None = None
     t: float = 0.0
     live: Frame | None = None
     view: View = field(default_factory=View)
@@ -536,62 +623,63 @@ class SceneSession:
 
     # --- inputs, from the page's channel ------------------------------------------------------
     def handle(self, msg: dict[str, Any]) -> None:
-        """Apply one message of the page's channel (see :func:`server.dashboard._scene_channel`)."""
+        """Apply one message of the page's channel (see :func:`server.dashboard._scene_channel`).
+
+        ``{"type": "show", "run": <reference>, "t": <s>}`` shows a run of the server's
+        :class:`RunCache` at a time (raises :class:`RunNotCached` for a reference it does not
+        hold), ``{"type": "time", "t": <s>}`` moves the clock. No series ever comes this way.
+        """
         kind = msg.get("type")
-        if kind == "run":
-            series = msg["series"]
-            t = np.asarray(series["t"], dtype=float)
-            if t.ndim != 1 or t.size < 1:
-                raise ValueError("series.t must be a non-empty list")
-            run = {"t": t}
-            for k in SERIES_KEYS:
-                if k in series and series[k] is not None:
-                    a = np.asarray([np.nan if v is None else v for v in series[k]], dtype=float)
-                    if a.shape != t.shape:
-                        raise ValueError(f"series.{k} has {a.size} samples, t has {t.size}")
-                    run[k] = a
-            params = ServoParams(**msg["params"]) if msg.get("params") else None
-            with self.lock:
-                if params is not None and params != self.params:
-                    self.params = params
-                    self.geom_version += 1
-                self.run = run
-                self.live = None
-                self.t = float(msg.get("t", 0.0))
-                self.version += 1
+        if kind == "show":
+            self.show(str(msg["run"]), float(msg.get("t", 0.0)))
         elif kind == "time":
             with self.lock:
                 self.t = float(msg["t"])
                 self.live = None
                 self.version += 1
-        elif kind == "state":
-            fr = Frame(
-                t=float(msg.get("t", 0.0)),
-                theta=float(msg["theta"]),
-                p2=float(msg["p2"]),
-                y=float(msg.get("y", 0.0)),
-                current=float(msg.get("current", 0.0)),
-            )
-            with self.lock:
-                p = self.params
-                fr.y = float(msg["y"]) if msg.get("y") is not None else float(y_of_theta(fr.theta, p))
-                fr.F = float(msg["F"]) if msg.get("F") is not None else float(load_force(fr.theta, p))
-                if msg.get("gap") is not None:
-                    fr.gap = float(msg["gap"])
-                if msg.get("setpoint") is not None:
-                    fr.setpoint = float(msg["setpoint"])
-                self.live = fr
-                self.version += 1
-        elif kind == "params":
-            params = ServoParams(**msg["params"])
-            with self.lock:
-                if params != self.params:
-                    self.params = params
-                    self.geom_version += 1
-                    self.version += 1
         else:
-            raise ValueError(f"unknown message type {kind!r}")
+            raise ValueError(f"unknown message type {kind!r}; allowed: show, time")
         self.touched = time.monotonic()
+
+    def show(self, key: str, t: float = 0.0) -> None:
+        """Show the cached run ``key`` from time ``t``."""
+        run = self.runs.get(key) if self.runs is not None else None
+        if run is None:
+            raise RunNotCached(key)
+        with self.lock:
+            if run.params != self.params:
+                self.params = run.params
+                self.geom_version += 1
+            self.run = run.series
+            self.run_key = key
+            self.live = None
+            self.t = t
+            self.version += 1
+
+    def live_state(self, state: dict[str, Any]) -> None:
+        """A live session's state (SI), pushed by the server's live session itself."""
+        fr = Frame(
+            t=float(state.get("t", 0.0)),
+            theta=float(state["theta"]),
+            p2=float(state["p2"]),
+            current=float(state.get("current") or 0.0),
+        )
+        with self.lock:
+            p = self.params
+            fr.y = float(state["y"]) if state.get("y") is not None else float(y_of_theta(fr.theta, p))
+            fr.F = float(state["F"]) if state.get("F") is not None else float(load_force(fr.theta, p))
+            if state.get("gap") is not None:
+                fr.gap = float(state["gap"])
+            if state.get("setpoint") is not None:
+                fr.setpoint = float(state["setpoint"])
+            self.live = fr
+            self.version += 1
+
+    def live_ended(self) -> None:
+        """The live session closed: back to the run (if any) at the page's time."""
+        with self.lock:
+            self.live = None
+            self.version += 1
 
     def command(self, action: str) -> None:
         """A button of the scene's own GUI: tell the page (which owns the playback clock)."""
@@ -626,14 +714,54 @@ class SceneSession:
         return fr
 
 
+# viser's version this module was written for: see connection_path.
+VISER_VERSION = "1.1.1"
+
+
+class ViserChanged(RuntimeError):
+    """viser no longer has the private attribute :func:`connection_path` reads."""
+
+
+def connection_path(server: Any, client_id: int) -> str | None:
+    """The request path (with its query) of a viser client's websocket connection.
+
+    viser has no public API for this: neither ``ClientHandle`` (client_id, scene, gui, camera,
+    local_storage) nor ``ViserServer`` exposes a connection's request. ``local_storage`` is
+    public, but the browser's localStorage is shared by every tab of the origin, so it cannot tell
+    two pages apart. This is the one read of viser's private state, written for viser
+    :data:`VISER_VERSION`: ``server._websock_server._live_connections[client_id].request.path``
+    (a ``websockets`` ``ServerConnection``). ``api_tests/test_dashboard.py`` fails with a clear
+    message when viser changes it. None when the client has gone already; raises
+    :class:`ViserChanged` when the attribute is not there.
+    """
+    try:
+        live = server._websock_server._live_connections
+    except AttributeError as exc:
+        raise ViserChanged(
+            f"viser's ViserServer._websock_server._live_connections is gone (this was written for "
+            f"viser {VISER_VERSION}): server.scene.connection_path must find the connection's "
+            "request path another way"
+        ) from exc
+    conn = live.get(client_id)
+    if conn is None:
+        return None
+    try:
+        return str(conn.request.path)
+    except AttributeError as exc:
+        raise ViserChanged(
+            f"viser's connection object has no request.path (written for viser {VISER_VERSION})"
+        ) from exc
+
+
 MAX_SESSIONS = 500  # pages with a scene at once; a bound on what random session ids can cost
 
 
 class SceneHub:
     """Every session's scene on one viser server, and the thread that draws them."""
 
-    def __init__(self, server: Any) -> None:
+    def __init__(self, server: Any, runs: RunCache | None = None) -> None:
         self.server = server
+        self.runs = runs if runs is not None else RunCache()
         self.lock = threading.Lock()
         self.sessions: dict[str, SceneSession] = {}
         self._pending: list[tuple[Any, str]] = []
@@ -653,8 +781,13 @@ class SceneHub:
         with self.lock:
             s = self.sessions.get(sid)
             if s is None:
-                s = self.sessions[sid] = SceneSession(sid)
+                s = self.sessions[sid] = SceneSession(sid, runs=self.runs)
             return s
+
+    def existing(self, sid: str) -> SceneSession | None:
+        """The session ``sid`` if a page or a scene client has it open (never creates one)."""
+        with self.lock:
+            return self.sessions.get(sid)
 
     def open(self, sid: str, notify: Callable[[dict[str, Any]], None]) -> SceneSession | None:
         """The page's channel opened: listen for the scene's commands (None: too many sessions)."""
@@ -683,13 +816,13 @@ class SceneHub:
 
     def _client_sid(self, client: Any) -> str:
         """The session the relay tagged this viser client's connection with (its upstream query)."""
-        sid = None
         try:
-            conn = self.server._websock_server._live_connections[client.client_id]
-            q = parse_qs(urlsplit(conn.request.path).query)
-            sid = (q.get("session") or [None])[0]
-        except Exception:  # an untagged client (viser reached directly): a scene of its own
-            sid = None
+            path = connection_path(self.server, client.client_id)
+        except ViserChanged:
+            log.exception("scene: cannot read a viser client's session")
+            path = None
+        sid = (parse_qs(urlsplit(path).query).get("session") or [None])[0] if path else None
+        # an untagged client (viser reached directly): a scene of its own
         return sid or f"client-{client.client_id}"
 
     def _on_connect(self, client: Any) -> None:

@@ -303,6 +303,11 @@ class SimulateOut(BaseModel):
     metrics: dict[str, dict[str, float | None]]
     events: list[dict[str, Any]]
     stats: dict[str, Any] = Field(default_factory=dict)
+    run: str | None = Field(
+        None,
+        description="The run's reference in the server's cache of recent runs (keyed by params and "
+        "scenario): what the dashboard's 3D scene is told to show.",
+    )
 
 
 class StaticOut(BaseModel):

@@ -71,6 +71,12 @@ def _columns(chunk: dict[str, Any], names: list[str] | None) -> dict[str, Any]:
     return {k: np.asarray(chunk[k]).tolist() for k in keep}
 
 
+def _keep(request: Request, r: Any) -> str | None:
+    """Put the run into the app's run cache (the scene reads it there); its reference, or None."""
+    cache = getattr(request.app.state, "run_cache", None)
+    return None if cache is None else cache.put(r)
+
+
 @router.post(
     "/api/simulate",
     response_model=SimulateOut,
@@ -85,6 +91,7 @@ def _columns(chunk: dict[str, Any], names: list[str] | None) -> dict[str, Any]:
 )
 def simulate_route(
     req: SimulateRequest,
+    request: Request,
     settings: SettingsDep,
     limiter: LimiterDep,
     format: Annotated[
@@ -94,13 +101,15 @@ def simulate_route(
     """Simulate and return the series (SI), their units and display units, and the step metrics
     of p2, y and theta. ``?format=csv`` gives one column per series with units in the header;
     ``?format=mat`` a MATLAB file with one variable per series and a ``metrics`` struct;
-    ``?format=ndjson`` one JSON object per sample (``{"t": ..., "p2": ...}``), SI."""
+    ``?format=ndjson`` one JSON object per sample (``{"t": ..., "p2": ...}``), SI. The JSON's
+    ``run`` is the reference of the run in the server's run cache, which the 3D scene shows."""
     prep = prepare(req, settings)
     with limiter.run():
         r = Simulation(prep.params, prep.scenario, **prep.grid).result()
     if format == "json":
         body = result_payload(r, prep.series)
         body["stats"] = jsonable(r.stats)
+        body["run"] = _keep(request, r)
         return JSONResponse(body)
     names = list(r.series) if prep.series is None else [s for s in prep.series if s != "t"]
     cols = {"t": r.t, **{k: r.series[k] for k in names}}
@@ -229,7 +238,7 @@ def _next(it: Iterator[dict[str, Any]]) -> dict[str, Any] | None:
     return next(it, None)
 
 
-async def _events(job: StreamJob) -> AsyncIterator[ServerSentEvent]:
+async def _events(job: StreamJob, request: Request) -> AsyncIterator[ServerSentEvent]:
     it = iter(job.sim)
     sent = 0  # samples passed, sent or skipped
     start: float | None = None  # wall time of model time 0 (paced streams)
@@ -267,6 +276,7 @@ async def _events(job: StreamJob) -> AsyncIterator[ServerSentEvent]:
         "metrics": {k: m.to_dict() for k, m in r.metrics.items()},
         "events": r.events,
         "stats": r.stats,
+        "run": _keep(request, r),
     }
     yield ServerSentEvent(event="metrics", id="end", raw_data=json.dumps(jsonable(tail)))
     yield ServerSentEvent(event="end", id="end", raw_data=json.dumps({"samples": sent}))
@@ -274,11 +284,11 @@ async def _events(job: StreamJob) -> AsyncIterator[ServerSentEvent]:
 
 _STREAM_DOC = """Server-Sent Events: ``sample`` events with columnar chunks ``{"t": [...], "p2": [...],
 ...}`` (SI) as the integrator advances, then one ``metrics`` event (metrics, events, solver
-stats) and an ``end`` event ``{"samples": n}``; a run that fails mid-way sends ``error`` with
-the usual ``detail`` list instead. Each ``sample`` event's id is the number of samples sent so
-far: an EventSource that reconnects (``Last-Event-ID``) gets the rest of the run, and one that
-reconnects after ``end`` (id ``end``) gets 204, which stops it. ``pace`` is ``max`` or a
-real-time factor."""
+stats, and ``run``: the run's reference in the server's run cache) and an ``end`` event
+``{"samples": n}``; a run that fails mid-way sends ``error`` with the usual ``detail`` list
+instead. Each ``sample`` event's id is the number of samples sent so far: an EventSource that
+reconnects (``Last-Event-ID``) gets the rest of the run, and one that reconnects after ``end``
+(id ``end``) gets 204, which stops it. ``pace`` is ``max`` or a real-time factor."""
 
 
 # the GET and POST forms of the stream differ only in where the request comes from
@@ -292,15 +302,17 @@ _STREAM_ROUTE: dict[str, Any] = {
 
 @router.get("/api/simulate/stream", summary="Stream a simulation (SSE), inputs in the query", **_STREAM_ROUTE)
 async def stream_get(
+    request: Request,
     job: Annotated[StreamJob, Depends(_query_request)],
 ) -> AsyncIterator[ServerSentEvent]:
-    async for ev in _events(job):
+    async for ev in _events(job, request):
         yield ev
 
 
 @router.post("/api/simulate/stream", summary="Stream a simulation (SSE), inputs in the body", **_STREAM_ROUTE)
 async def stream_post(
+    request: Request,
     job: Annotated[StreamJob, Depends(_body_request)],
 ) -> AsyncIterator[ServerSentEvent]:
-    async for ev in _events(job):
+    async for ev in _events(job, request):
         yield ev
