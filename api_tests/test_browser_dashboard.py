@@ -404,8 +404,8 @@ def test_studies_one_click(page):
         )
         assert "Study done" in page.inner_text("#message"), page.inner_text("#message")
         assert title in page.inner_text("#study-title")
-        assert page.evaluate("studyPlot.series.length") >= 2
-    assert page.evaluate("studyPlot.series.length") == 6  # five cases of d1 and the x axis
+        assert page.evaluate("S.studyPlot.series.length") >= 2
+    assert page.evaluate("S.studyPlot.series.length") == 6  # five cases of d1 and the x axis
     assert "settling time" in page.inner_text("#study-caption")
     _shot(page, "7-study")
     page.click("button[data-tab='tab-params']")

@@ -40,14 +40,17 @@ def _run_message(client, target: str) -> dict:
 
 def test_page_and_assets(client):
     r = client.get("/")
-    assert r.status_code == 200 and "/assets/app.js" in r.text
+    assert r.status_code == 200 and '<script type="module" src="/assets/js/main.js">' in r.text
     for path in (
-        "/assets/app.js",
+        "/assets/js/main.js",
+        "/assets/js/state.js",
+        "/assets/js/scene.js",
         "/assets/app.css",
         "/assets/vendor/uplot/uPlot.iife.min.js",
         "/assets/vendor/uplot/LICENSE",
     ):
         assert client.get(path).status_code == 200, path
+    assert "javascript" in client.get("/assets/js/main.js").headers["content-type"]  # a module script
     # nothing outside frontend_assets/ is served
     for path in (
         "/assets/../pyproject.toml",

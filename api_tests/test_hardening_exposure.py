@@ -196,7 +196,7 @@ def test_raw_traversal_on_the_socket(page_server: ThreadServer) -> None:
 
 def test_the_page_files_are_served(page_server: ThreadServer) -> None:
     with httpx.Client(base_url=page_server.url) as c:
-        for f in ("app.js", "app.css"):
+        for f in ("js/main.js", "app.css"):
             r = c.get(f"/assets/{f}")
             assert r.status_code == 200 and r.content == (ASSETS / f).read_bytes()
 
