@@ -16,7 +16,7 @@ import { drawPlots } from "./plots.js";
 import { setPlaying, setTime } from "./playback.js";
 import { connectScene } from "./scene.js";
 import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
-import { runStudy } from "./studies.js";
+import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
 
 async function main() {
@@ -63,6 +63,7 @@ async function main() {
   } catch (e) { say(`Cannot load the parameters: ${e.message}`, "error"); return; }
   buildPanel();
   buildController();
+  labelStudies();
   scenarioChanged();
   const q = new URLSearchParams(location.search);
   applyQuery(q);

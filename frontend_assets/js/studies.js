@@ -1,7 +1,7 @@
 /* The Studies tab: static curves and the paper's sweeps (one job each). */
-import { $, COLORS, S, fmt, seriesConv, seriesValue, toDisplay } from "./state.js";
+import { $, $$, COLORS, S, fmt, seriesConv, seriesValue, toDisplay } from "./state.js";
 import { api, markBad, say } from "./api.js";
-import { overrides, paramRows, paramsSI, } from "./panel.js";
+import { overrides, paramRows, paramsSI } from "./panel.js";
 import { displaySeries, interpOnto } from "./plots.js";
 import { stopLive } from "./live.js";
 
@@ -80,4 +80,22 @@ export async function runJob(body, prog) {
     await new Promise((r) => setTimeout(r, 250));
   }
   return (await api(`${job.links.results}?series=true`, null, { method: "GET" })).rows;
+}
+
+/** The study buttons name what the server serves: a sweep's range of values and what it holds. */
+export function labelStudies() {
+  for (const b of $$("[data-study]")) {
+    const kind = b.dataset.study;
+    if (!kind.startsWith("sweep_")) {
+      b.hidden = !S.meta.static_curves.includes(kind);
+      continue;
+    }
+    const name = kind.slice(6);
+    const st = S.meta.paper_studies[name];
+    const row = paramRows().find((r) => r.name === name);
+    if (!st || !row) { b.hidden = true; continue; }
+    const v = st.values.map((x) => fmt(toDisplay(x, row), 4));
+    const held = st.hold.length ? ` (${st.hold.join(", ")} held)` : "";
+    b.textContent = `Sweep ${name} = ${v[0]} .. ${v[v.length - 1]} ${row.display_unit}${held}`;
+  }
 }
