@@ -16,6 +16,7 @@ COPY server/__init__.py server/__init__.py
 RUN pip install -e . && pip uninstall -y apu-servo
 COPY model/ model/
 COPY server/ server/
+COPY validation/ validation/
 COPY frontend_assets/ frontend_assets/
 # editable, as in the README: the page's files stay next to the code at /app
 # compile the model's fast path once, into the image (numba's cache next to the code), so that the

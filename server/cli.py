@@ -125,7 +125,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
-    from .reproduce import reproduce
+    from validation import reproduce
 
     path = reproduce(args.output_dir)
     print(f"wrote {path}")

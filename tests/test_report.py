@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from server.reproduce import reproduce
+from validation import reproduce
 
 EXPECTED_PNGS = {
     "fig07_torque_motor.png",

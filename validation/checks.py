@@ -1,0 +1,316 @@
+"""The checks: each row puts a figure the paper published (:data:`~validation.paper.PAPER`) beside
+the model's value, the tolerance and the verdict."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from model import ServoParams
+from model.aero import load_force
+from model.sweeps import PAPER_STUDIES
+
+from .facts import kpa_g, monotone, theta_span, ts
+from .figures import Baseline, ClosedLoop, Sweeps
+from .paper import DEG, PAPER, REFERENCE, T_ALT_LONG, T_BASE, Check, fmt, verdict
+from .studies import Study
+
+LAW_TOL = 0.02  # the sweeps' scaling laws hold to 2 %
+
+
+def breakaway_in_run(base: ServoParams, bl: Baseline) -> tuple[float, list[float]]:
+    """p2 (kPa gauge) when the piston leaves its closed stop in the baseline run, and when."""
+    r = bl.run
+    leave = [e["t"] for e in r.events if e["event"] == "leaves closed stop"]
+    p2 = float(kpa_g(np.interp(leave[0], r.t, r["p2"]), base)) if leave else math.nan
+    return p2, leave
+
+
+def response_time(bl: Baseline) -> Check:
+    ts_ = bl.run.metrics["p2"].settling_time_2pct
+    rel = None if ts_ is None else (ts_ - PAPER["response_time"]) / PAPER["response_time"]
+    ok = rel is not None and abs(rel) <= PAPER["response_time_tol"]
+    return Check(
+        "response time (2 % settling of p2), feed-forward step to 80 deg",
+        f"{PAPER['response_time']} s",
+        fmt(ts_, 3, "s") + ("" if rel is None else f" ({rel * 100:+.1f} %)"),
+        f"+- {PAPER['response_time_tol'] * 100:.0f} %",
+        verdict(ok),
+    )
+
+
+def breakaway(base: ServoParams, bl: Baseline) -> Check:
+    brk_static = float(kpa_g(base.breakaway_pressure_no_load, base))
+    brk_model = float(kpa_g(base.breakaway_pressure, base))
+    p2_break_dyn, _ = breakaway_in_run(base, bl)
+    ok = abs(brk_static - PAPER["breakaway_kpa"]) <= PAPER["breakaway_tol_kpa"]
+    return Check(
+        "pressure to start the piston, preload / A1",
+        f"~{PAPER['breakaway_kpa']:g} kPa gauge",
+        f"{brk_static:.2f} kPa gauge (with F(0) and friction {brk_model:.2f}; in the baseline run the "
+        f"piston leaves its stop at {p2_break_dyn:.2f})",
+        f"+- {PAPER['breakaway_tol_kpa']:g} kPa",
+        verdict(ok),
+    )
+
+
+def top_of_travel(base: ServoParams, alt: ServoParams, lf: dict[str, float]) -> list[Check]:
+    top_a, top_b, top_span = theta_span(base, PAPER["top_lo_kpa"], PAPER["top_hi_kpa"])
+    _, _, alt_span = theta_span(alt, PAPER["top_lo_kpa"], PAPER["top_hi_kpa"])
+    return [
+        Check(
+            "holding pressure near the top of travel (80 deg)",
+            f"{PAPER['top_lo_kpa']:g}-{PAPER['top_hi_kpa']:g} kPa gauge",
+            f"{lf['ph80']:.2f} kPa gauge (peak {lf['ph_peak']:.2f} at {lf['ph_peak_deg']:.1f} deg, "
+            f"{lf['ph90']:.2f} at 90 deg)",
+            "inside the band",
+            verdict(PAPER["top_lo_kpa"] <= lf["ph80"] <= PAPER["top_hi_kpa"]),
+        ),
+        Check(
+            f"travel with p2 at or above {PAPER['top_lo_kpa']:g} kPa gauge (no friction)",
+            f"~{PAPER['top_travel_deg']:g} deg for ~2 kPa",
+            f"{top_span:.1f} deg ({top_a:.1f} .. {top_b:.1f} deg); b0 = {alt.b0 / DEG:.0f} deg: "
+            f"{alt_span:.1f} deg",
+            f"+- {PAPER['top_travel_tol_deg']:g} deg",
+            verdict(abs(top_span - PAPER["top_travel_deg"]) <= PAPER["top_travel_tol_deg"]),
+        ),
+    ]
+
+
+def load(base: ServoParams, lf: dict[str, float], la: dict[str, float]) -> list[Check]:
+    F80 = float(load_force(80 * DEG, base))
+    rows = [
+        Check(
+            "load force F(80 deg), Eq. 12",
+            f"{PAPER['F80']} N",
+            f"{F80:.2f} N",
+            f"+- {PAPER['F80_tol']} N",
+            verdict(abs(F80 - PAPER["F80"]) <= PAPER["F80_tol"]),
+        ),
+        Check(
+            "peak of F",
+            f"near {PAPER['F_peak_deg']:g} deg",
+            f"{lf['F_peak_deg']:.1f} deg",
+            f"+- {PAPER['peak_tol_deg']:g} deg",
+            verdict(abs(lf["F_peak_deg"] - PAPER["F_peak_deg"]) <= PAPER["peak_tol_deg"]),
+        ),
+    ]
+    for lab, fx in (
+        (f"paper preset, b0 = {lf['b0']:.0f} deg, g0 = {lf['g0']:.2f} deg", lf),
+        (f"b0 = {la['b0']:.0f} deg, g0 = {la['g0']:.1f} deg", la),
+    ):
+        rows.append(
+            Check(
+                f"peak of the measured torque M = F dy/dtheta ({lab})",
+                f"near {PAPER['M_peak_deg']:g} deg",
+                f"{fx['M_peak_deg']:.1f} deg (largest rod angle {fx['rod_max_deg']:.1f} deg)",
+                f"+- {PAPER['peak_tol_deg']:g} deg",
+                verdict(abs(fx["M_peak_deg"] - PAPER["M_peak_deg"]) <= PAPER["peak_tol_deg"]),
+            )
+        )
+    return rows
+
+
+def n_family(base: ServoParams, nff: list[dict[str, float]]) -> list[Check]:
+    """Eq. 13's n, and the three trends of the n-family (ordered by N_FAMILY: n falling)."""
+    spreads = [f["range"] for f in nff]
+    nl = [f["nonlin_pct"] for f in nff]
+    ok_nl = bool(nl[-1] == max(nl)) and monotone(nl, decreasing=False) is True
+    ctrl = [f["controllable_deg"] for f in nff]
+    ok_ctrl = all(a <= b + 1e-9 for a, b in itertools.pairwise(ctrl)) and ctrl[0] < ctrl[-1]
+    return [
+        Check(
+            "throttling ratio n, Eq. 13",
+            f"{PAPER['n']}",
+            f"{base.n:.4f}",
+            f"+- {PAPER['n_tol']}",
+            verdict(abs(base.n - PAPER["n"]) <= PAPER["n_tol"]),
+        ),
+        Check(
+            "n-family: a smaller n spreads p2 between its limits",
+            "range widens as n falls",
+            "range over the gap 0..lc0: " + ", ".join(f"n = {f['n']:g}: {f['range']:.1f} kPa" for f in nff),
+            "monotonic",
+            verdict(monotone(spreads, decreasing=False)),
+        ),
+        Check(
+            "n-family: a smaller n makes the curve less linear",
+            "non-linearity grows as n falls",
+            "largest deviation from a straight line, % of range: "
+            + ", ".join(f"n = {f['n']:g}: {f['nonlin_pct']:.1f}" for f in nff),
+            "monotonic",
+            "**partly**: only the smallest n is the least linear"
+            if nl[-1] == max(nl) and not ok_nl
+            else verdict(ok_nl),
+        ),
+        Check(
+            "n-family: a larger n narrows the controllable range",
+            "range narrows as n grows",
+            "openings reachable on the stable branch while supplied (0 mA .. peak): "
+            + ", ".join(f"n = {f['n']:g}: {f['controllable_deg']:.1f} deg" for f in nff),
+            "non-increasing with n",
+            verdict(ok_ctrl),
+        ),
+    ]
+
+
+# ---- the sweeps: direction and the physical scaling law of the isothermal fixed-volume chamber
+def ts_list(st: Study) -> list[float | None]:
+    return [ts(c.result) for c in st.cases]
+
+
+def law_ratios(st: Study, law: Callable[[float, float], float]) -> list[float | None]:
+    """``t / t(reference) / law(value, reference)`` per case (1 = the law holds exactly)."""
+    spec = PAPER_STUDIES[st.name]
+    t_all = ts_list(st)
+    ref = t_all[spec["values"].index(spec["reference"])]
+    return [
+        None if t is None or ref is None else t / ref / law(v, spec["reference"])
+        for t, v in zip(t_all, spec["values"], strict=True)
+    ]
+
+
+def _spread(xs: Sequence[float | None]) -> float:
+    return max(x for x in xs if x) / min(x for x in xs if x)
+
+
+def spreads(sw: Sweeps) -> tuple[float, float, float]:
+    """Slowest over fastest response time of the T2, V and d1 studies."""
+    return _spread(ts_list(sw.T2)), _spread(ts_list(sw.V)), _spread(ts_list(sw.d1))
+
+
+def _d1_law(v: float, ref: float) -> float:
+    return (ref / v) ** 2
+
+
+def _V_law(v: float, ref: float) -> float:
+    return v / ref
+
+
+def _T2_law(v: float, ref: float) -> float:
+    return math.sqrt(ref / v)
+
+
+def _d1_sweep(d1: Study) -> Check:
+    d1_ts = ts_list(d1)
+    d1_ok = monotone([t for t in d1_ts if t is not None], decreasing=True)
+    d1_law = law_ratios(d1, _d1_law)
+    d1_fail = [c for c in d1.cases if c.result is None]
+    return Check(
+        "d1 sweep (n held): a larger d1 is faster",
+        "faster as d1 grows",
+        ", ".join(
+            f"{c.value * 1e3:g} mm: " + (fmt(ts(c.result), 3, "s") if c.result else "cannot hold 80 deg")
+            for c in d1.cases
+        )
+        + "; t / t(1 mm) / (1 mm / d1)^2 = "
+        + ", ".join(fmt(x, 3) for x in d1_law if x is not None),
+        "monotonic; law ratio 1 +- 0.02",
+        verdict(bool(d1_ok) and all(abs(x - 1) <= LAW_TOL for x in d1_law if x is not None))
+        + ("; 0.25 mm cannot run (see below)" if d1_fail else ""),
+    )
+
+
+def _V_sweep(V: Study) -> Check:
+    V_law = law_ratios(V, _V_law)
+    return Check(
+        "V sweep: a smaller V is faster",
+        "faster as V falls",
+        ", ".join(f"{c.value * 1e6:g} mL: {fmt(ts(c.result), 3, 's')}" for c in V.cases)
+        + "; t / t(50 mL) / (V / 50 mL) = "
+        + ", ".join(fmt(x, 3) for x in V_law),
+        "monotonic; law ratio 1 +- 0.02",
+        verdict(
+            bool(monotone(ts_list(V), decreasing=False))
+            and all(x is not None and abs(x - 1) <= LAW_TOL for x in V_law)
+        ),
+    )
+
+
+def _T2_sweep(sw: Sweeps) -> Check:
+    T_law = law_ratios(sw.T2, _T2_law)
+    T_spread, V_spread, d1_spread = spreads(sw)
+    return Check(
+        "T2 sweep (T0 follows): the temperature matters little",
+        "small effect",
+        ", ".join(f"{c.value - 273.15:g} degC: {fmt(ts(c.result), 3, 's')}" for c in sw.T2.cases)
+        + f"; slowest / fastest = {T_spread:.2f} (V sweep {V_spread:.2f}, d1 sweep {d1_spread:.2f}); "
+        + "t / t(180 degC) / sqrt(453 K / T2) = "
+        + ", ".join(fmt(x, 3) for x in T_law),
+        "smallest spread of the three; law ratio 1 +- 0.02",
+        verdict(
+            T_spread < V_spread
+            and T_spread < d1_spread
+            and all(x is not None and abs(x - 1) <= LAW_TOL for x in T_law)
+        ),
+    )
+
+
+def sweeps(sw: Sweeps) -> list[Check]:
+    return [_d1_sweep(sw.d1), _V_sweep(sw.V), _T2_sweep(sw)]
+
+
+def end_of_step(alt: ServoParams, bl: Baseline) -> Check:
+    th_final = float(bl.run["theta"][-1]) / DEG
+    th_final_alt = float(bl.alt_run["theta"][-1]) / DEG
+    th_alt_long = float(bl.alt_long["theta"][-1]) / DEG
+    i_ff = float(bl.run["current"][-1]) * 1e3
+    return Check(
+        "opening at the end of the open-loop step",
+        f"{PAPER['target_deg']:g} deg (the step's target)",
+        f"{th_final:.1f} deg at {T_BASE:g} s ({i_ff:.2f} mA); "
+        f"b0 = {alt.b0 / DEG:.0f} deg: {th_final_alt:.1f} deg, creeping to {th_alt_long:.1f} deg at "
+        f"{T_ALT_LONG:g} s",
+        "+- 2 deg",
+        verdict(abs(th_final - PAPER["target_deg"]) <= 2.0),
+    )
+
+
+NOT_CHECKED = Check(
+    "static flapper curve against the test (paper: 1.78 % RMS); actuator curve (paper: within 3 kPa)",
+    "test points",
+    "the test points are not published with the figures the model is checked against",
+    "-",
+    "not checked",
+)
+
+
+def paper_checks(
+    base: ServoParams,
+    alt: ServoParams,
+    lf: dict[str, float],
+    la: dict[str, float],
+    nff: list[dict[str, float]],
+    bl: Baseline,
+    sw: Sweeps,
+) -> list[Check]:
+    """Every row of the paper-against-model table, in the report's order."""
+    return [
+        response_time(bl),
+        breakaway(base, bl),
+        *top_of_travel(base, alt, lf),
+        *load(base, lf, la),
+        *n_family(base, nff),
+        *sweeps(sw),
+        end_of_step(alt, bl),
+        NOT_CHECKED,
+    ]
+
+
+def reference_rows(bl: Baseline, tau_eq8: float | None, cl: ClosedLoop) -> list[list[str]]:
+    """The reference calculation's figures (not published by the paper) beside the model's."""
+    m = bl.run.metrics["p2"]
+    i_ff = float(bl.run["current"][-1]) * 1e3
+    return [
+        ["t63 of p2 (63.2 % of the change)", f"~{REFERENCE['t63']} s", fmt(m.t63, 3, "s")],
+        ["Eq. 8 time constant at 80 deg", f"~{REFERENCE['tau_eq8']} s", fmt(tau_eq8, 3, "s")],
+        [
+            "closed loop: 2 % settling time of theta, angle_step to 80 deg",
+            f"~{REFERENCE['closed_loop_ts']} s",
+            fmt(cl.runs[0][1].metrics["theta"].settling_time_2pct, 3, "s"),
+        ],
+        ["feed-forward current holding 80 deg", "~18 mA", f"{i_ff:.2f} mA"],
+    ]
