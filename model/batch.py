@@ -1,21 +1,81 @@
-"""Many cases in one call: the batch form of :func:`model.sweeps.run_case`.
+"""Many cases in one call, and the one way to spread calls over worker processes.
 
 A sweep or Monte Carlo case costs about a millisecond of integration on the compiled path, so the
 per-case overheads around it matter: validating the base parameters and the scenario again for
-every case, and (on a cluster) one task per case. :func:`run_cases` validates the base and the
-scenario once per batch and returns exactly the rows :func:`~model.sweeps.run_case` returns,
-case by case, so a job can hand a worker hundreds of cases per task.
+every case, and (on a pool or a cluster) one task per case. :func:`run_cases` validates the base
+and the scenario once per batch and returns exactly the rows :func:`~model.sweeps.run_case`
+returns, case by case, so a worker gets hundreds of cases per task.
+
+The pool helpers are shared by every caller that maps work onto processes (the CLI's sweep and
+:func:`model.sweeps.run_study`, the validation report, the server's job runner):
+:func:`batch_size` and :func:`batches` cut a list of cases into tasks, :func:`process_pool` builds
+the executor, :func:`pool_map` maps a function over items in order.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any
+import multiprocessing
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
 
 from .params import ServoParams, error_line
 from .scenario import Scenario
 from .sweeps import apply_case, flat_metrics
 from .system import ModelError, simulate
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+BATCH_CAP = 256  # cases per task at most: a task stays well under a second
+
+
+def batch_size(n_items: int, slots: int, cap: int = BATCH_CAP) -> int:
+    """Items per task: about four tasks per worker slot (so that the slots stay busy to the end),
+    at least 1 and at most ``cap``.
+
+    >>> batch_size(1000, 2), batch_size(3, 4), batch_size(10**6, 8)
+    (125, 1, 256)
+    """
+    return max(1, min(cap, n_items // (4 * max(1, slots))))
+
+
+def batches(items: Sequence[T], size: int) -> list[list[T]]:
+    """``items`` cut into consecutive lists of ``size`` (the last may be shorter).
+
+    >>> batches([0, 1, 2, 3, 4], 2)
+    [[0, 1], [2, 3], [4]]
+    """
+    return [list(items[a : a + size]) for a in range(0, len(items), size)]
+
+
+def process_pool(
+    workers: int,
+    *,
+    spawn: bool = False,
+    initializer: Callable[..., object] | None = None,
+    initargs: tuple[Any, ...] = (),
+) -> ProcessPoolExecutor:
+    """A process pool of ``workers``. ``spawn=True`` starts fresh interpreters instead of forking
+    (a process with threads, such as the server, must not fork)."""
+    ctx = multiprocessing.get_context("spawn") if spawn else None
+    return ProcessPoolExecutor(workers, mp_context=ctx, initializer=initializer, initargs=initargs)
+
+
+def pool_map(
+    fn: Callable[[T], R], items: Sequence[T], workers: int = 1, *, chunksize: int | None = None
+) -> list[R]:
+    """``[fn(x) for x in items]``, in order: in this process when ``workers <= 1`` or there is at
+    most one item, else on a :func:`process_pool` of ``workers`` whose ``map`` sends the items in
+    chunks (default :func:`batch_size`). ``fn`` and the items must pickle.
+
+    >>> pool_map(abs, [-1, 2, -3])
+    [1, 2, 3]
+    """
+    if workers <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    with process_pool(workers) as pool:
+        return list(pool.map(fn, items, chunksize=chunksize or batch_size(len(items), workers)))
 
 
 def run_cases(
@@ -27,7 +87,8 @@ def run_cases(
 ) -> list[dict[str, Any]]:
     """One row per case, as :func:`model.sweeps.run_case` gives (never raises for a bad case).
 
-    ``base`` and ``scenario`` are validated once (plain dicts pickle to any worker).
+    ``base`` and ``scenario`` are validated once (plain dicts pickle to any worker); an invalid
+    base or scenario raises.
     """
     base_p = base if isinstance(base, ServoParams) else ServoParams(**base)
     sc = scenario if isinstance(scenario, Scenario) else Scenario(**scenario)
@@ -45,3 +106,16 @@ def run_cases(
             row.update(ok=False, error=error_line(exc))
         rows.append(row)
     return rows
+
+
+Batch = tuple[Mapping[str, Any], Sequence[Mapping[str, Any]], Mapping[str, Any], Sequence[str], bool]
+
+
+def run_batch(task: Batch) -> list[dict[str, Any]]:
+    """:func:`run_cases` on one picklable ``(base, cases, scenario, hold, with_series)``; never
+    raises: an invalid base or scenario gives every case a row with ``ok = False``."""
+    base, cases, scenario, hold, with_series = task
+    try:
+        return run_cases(base, cases, scenario, hold, with_series)
+    except (ModelError, ValueError) as exc:
+        return [{**case, "ok": False, "error": error_line(exc)} for case in cases]

@@ -1,9 +1,9 @@
 """Parameter studies: one-at-a-time sweeps, grids, lists of cases and Monte Carlo.
 
 A study is a list of *cases* (parameter overrides on a base); :func:`run_case` simulates one and
-returns a flat row of metrics, so a study's result is a table. The caller chooses how to map cases
-to workers (``map``: the built-in, a process pool's, a Dask client's), which keeps this module
-pure.
+returns a flat row of metrics, so a study's result is a table. :func:`run_study` runs a list of
+cases in batches, in this process or on a process pool (:func:`model.batch.pool_map`, the one
+helper for that), or through a ``map`` the caller gives (a Dask client's).
 """
 
 from __future__ import annotations
@@ -148,12 +148,27 @@ def run_study(
     *,
     hold: Sequence[str] = (),
     with_series: bool = False,
-    map: Callable[..., Iterable[dict[str, Any]]] = map,
+    workers: int = 1,
+    map: Callable[..., Iterable[list[dict[str, Any]]]] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every case (through ``map``) and return one row per case, in order, with ``case`` index."""
+    """Run every case and return one row per case, in order, with its ``case`` index.
+
+    The cases go in batches (:func:`model.batch.batch_size`, as the server's jobs send them) to
+    :func:`model.batch.run_batch`, mapped by :func:`model.batch.pool_map` over ``workers``
+    processes (1: in this process), or by ``map`` if given (e.g. a Dask client's ``map``; it gets
+    ``run_batch`` and the batches, and returns each batch's rows).
+    """
+    from .batch import batch_size, batches, pool_map, run_batch
+
     base_d, scen_d = base.model_dump(), scenario.model_dump()
-    tasks = [(base_d, dict(c), scen_d, tuple(hold), with_series) for c in cases]
-    rows = list(map(run_case, tasks))
+    size = batch_size(len(cases), workers)
+    tasks = [
+        (base_d, chunk, scen_d, tuple(hold), with_series) for chunk in batches([dict(c) for c in cases], size)
+    ]
+    done = (
+        list(map(run_batch, tasks)) if map is not None else pool_map(run_batch, tasks, workers, chunksize=1)
+    )
+    rows = [row for batch in done for row in batch]
     for k, row in enumerate(rows):
         row["case"] = k
     return rows

@@ -102,19 +102,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
             raise ValueError(f"--hold {h}: only n can be held (by scaling d2)")
     base, sc = _params(args), _scenario(args)
     workers = args.workers or os.cpu_count() or 1
-    if workers > 1 and len(cases) > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers) as pool:
-            rows = run_study(
-                base,
-                sc,
-                cases,
-                hold=hold,
-                map=lambda f, xs: pool.map(f, xs, chunksize=max(1, len(cases) // (4 * workers))),
-            )
-    else:
-        rows = run_study(base, sc, cases, hold=hold)
+    rows = run_study(base, sc, cases, hold=hold, workers=workers)
     if args.format == "json":
         _write(
             args,

@@ -14,9 +14,11 @@ Execution
 ---------
 One runner thread takes jobs in submission order and keeps a bounded number of cases in flight
 on the executor: a ``ProcessPoolExecutor`` (spawned processes: the server has threads, so no
-fork) by default, or a ``distributed.Client`` when ``APU_SERVO_DASK_SCHEDULER`` is set. Cases
-go to the workers in batches (:func:`model.batch.run_cases`: a case costs about a millisecond on
-the compiled path, so one task per case would be mostly overhead); each batch's rows are written
+fork; built by :func:`model.batch.process_pool`, the helper the CLI and the report use too) by
+default, or a ``distributed.Client`` when ``APU_SERVO_DASK_SCHEDULER`` is set. Cases go to the
+workers in batches (:func:`model.batch.batch_size`, :func:`model.batch.run_cases`: a case costs
+about a millisecond on the compiled path, so one task per case would be mostly overhead), the
+same batch shape as :func:`model.sweeps.run_study`; each batch's rows are written
 in one transaction, still one row per case. A broken local pool (a worker killed)
 is rebuilt and the unfinished cases are submitted again; Dask retries a case whose worker died.
 The runner never touches the event loop: routes read the database.
@@ -27,7 +29,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import multiprocessing
 import os
 import sqlite3
 import threading
@@ -40,7 +41,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from model.batch import run_cases
+from model.batch import batch_size, batches, process_pool, run_cases
 
 from .serialize import jsonable
 from .settings import Settings
@@ -242,11 +243,8 @@ class _LocalPool:
 
     def get(self) -> ProcessPoolExecutor:
         if self.pool is None:
-            self.pool = ProcessPoolExecutor(
-                self.workers,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=_watch_parent,
-                initargs=(os.getpid(),),
+            self.pool = process_pool(
+                self.workers, spawn=True, initializer=_watch_parent, initargs=(os.getpid(),)
             )
         return self.pool
 
@@ -397,9 +395,9 @@ class JobRunner:
         )
         pool = self._executor()
         window = max(2, 2 * pool.slots)
-        size = self.settings.job_batch_cases or max(1, min(256, len(pending) // (4 * pool.slots)))
+        size = self.settings.job_batch_cases or batch_size(len(pending), pool.slots)
         inflight: dict[Any, list[int]] = {}
-        queue = [pending[a : a + size] for a in range(0, len(pending), size)][::-1]
+        queue = batches(pending, size)[::-1]
         breaks = 0  # pool breaks since the last batch that finished
         while queue or inflight:
             if self._stop.is_set():

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from model import ModelError, Scenario, ServoParams, SimResult, simulate
+from model.batch import pool_map
 from model.sweeps import apply_case
 
 
@@ -46,13 +47,9 @@ def _task(args: tuple[dict[str, Any], dict[str, Any], int]) -> tuple[SimResult |
 def map_runs(
     jobs: Sequence[tuple[ServoParams, Scenario]], n_points: int, workers: int
 ) -> list[tuple[SimResult | None, str | None]]:
+    """Simulate every ``(params, scenario)`` on ``workers`` processes, in order."""
     tasks = [(p.model_dump(), s.model_dump(), n_points) for p, s in jobs]
-    if workers > 1 and len(tasks) > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers) as pool:
-            return list(pool.map(_task, tasks))
-    return [_task(t) for t in tasks]
+    return pool_map(_task, tasks, workers)
 
 
 def sweep_study(
