@@ -72,56 +72,60 @@ def _limit(n: int, loc: list[Any], what: str, settings: Settings, input: Any = N
         )
 
 
-def _expand(
-    req: SweepJob | MonteCarloJob | CasesJob, base: ServoParams, settings: Settings
-) -> list[dict[str, Any]]:
-    """The job's cases as SI overrides, each value checked against its range."""
-    if isinstance(req, SweepJob):
-        if not req.vary:
+def _expand_sweep(req: SweepJob, base: ServoParams, settings: Settings) -> list[dict[str, Any]]:
+    """A grid: every name a parameter, every value within its range, the grid within the limit."""
+    if not req.vary:
+        fail(
+            ["body", "vary"],
+            "vary needs at least one parameter, e.g. {'d1': ['0.5 mm', '1 mm']}",
+            {},
+        )
+    n = math.prod(len(v) for v in req.vary.values())
+    _limit(n, ["body", "vary"], "the grid", settings, {k: len(v) for k, v in req.vary.items()})
+    for name, values in req.vary.items():
+        if name not in ServoParams.model_fields:
             fail(
-                ["body", "vary"],
-                "vary needs at least one parameter, e.g. {'d1': ['0.5 mm', '1 mm']}",
-                {},
+                ["body", "vary", name],
+                f"vary.{name} is not a parameter (see GET /api/params)",
+                name,
             )
-        n = math.prod(len(v) for v in req.vary.values())
-        _limit(n, ["body", "vary"], "the grid", settings, {k: len(v) for k, v in req.vary.items()})
-        for name, values in req.vary.items():
-            if name not in ServoParams.model_fields:
-                fail(
-                    ["body", "vary", name],
-                    f"vary.{name} is not a parameter (see GET /api/params)",
-                    name,
-                )
-            if not values:
-                fail(["body", "vary", name], f"vary.{name} has no values", values)
-            for j, v in enumerate(values):
-                try:
-                    ServoParams.with_values(base, **{name: v})
-                except ValidationError as exc:
-                    raise_from(exc, ["body", "vary", name, j], ServoParams)
-        try:
-            return grid_cases(req.vary)
-        except ValueError as exc:
-            raise_from(exc, ["body", "vary"])
-    if isinstance(req, MonteCarloJob):
-        _limit(req.samples, ["body", "samples"], "samples", settings)
-        for name in req.tolerances:
-            if name not in ServoParams.model_fields or not isinstance(getattr(base, name), float):
-                fail(
-                    ["body", "tolerances", name],
-                    f"tolerances.{name} is not a numeric parameter",
-                    name,
-                )
-        try:
-            cases = monte_carlo_cases(
-                base,
-                {k: t.model_dump(exclude_none=True) for k, t in req.tolerances.items()},
-                req.samples,
-                req.seed,
+        if not values:
+            fail(["body", "vary", name], f"vary.{name} has no values", values)
+        for j, v in enumerate(values):
+            try:
+                ServoParams.with_values(base, **{name: v})
+            except ValidationError as exc:
+                raise_from(exc, ["body", "vary", name, j], ServoParams)
+    try:
+        return grid_cases(req.vary)
+    except ValueError as exc:
+        raise_from(exc, ["body", "vary"])
+
+
+def _expand_monte_carlo(req: MonteCarloJob, base: ServoParams, settings: Settings) -> list[dict[str, Any]]:
+    """Samples about the base: within the limit, every tolerance on a numeric parameter."""
+    _limit(req.samples, ["body", "samples"], "samples", settings)
+    for name in req.tolerances:
+        if name not in ServoParams.model_fields or not isinstance(getattr(base, name), float):
+            fail(
+                ["body", "tolerances", name],
+                f"tolerances.{name} is not a numeric parameter",
+                name,
             )
-        except ValueError as exc:
-            raise_from(exc, ["body", "tolerances"])
-        return cases
+    try:
+        cases = monte_carlo_cases(
+            base,
+            {k: t.model_dump(exclude_none=True) for k, t in req.tolerances.items()},
+            req.samples,
+            req.seed,
+        )
+    except ValueError as exc:
+        raise_from(exc, ["body", "tolerances"])
+    return cases
+
+
+def _expand_cases(req: CasesJob, base: ServoParams, settings: Settings) -> list[dict[str, Any]]:
+    """A list of cases: within the limit, each override a parameter, each case valid (in SI)."""
     _limit(len(req.cases), ["body", "cases"], "cases", settings, len(req.cases))
     out = []
     for j, case in enumerate(req.cases):
@@ -134,6 +138,17 @@ def _expand(
             raise_from(exc, ["body", "cases", j], ServoParams)
         out.append({k: getattr(p, k) for k in case})
     return out
+
+
+def _expand(
+    req: SweepJob | MonteCarloJob | CasesJob, base: ServoParams, settings: Settings
+) -> list[dict[str, Any]]:
+    """The job's cases as SI overrides, each value checked against its range."""
+    if isinstance(req, SweepJob):
+        return _expand_sweep(req, base, settings)
+    if isinstance(req, MonteCarloJob):
+        return _expand_monte_carlo(req, base, settings)
+    return _expand_cases(req, base, settings)
 
 
 @router.post(
