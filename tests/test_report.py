@@ -48,3 +48,26 @@ def test_reproduce_writes_report_and_plots(tmp_path):
         assert f"](validation/{name})" in text
     # no machine paths leak into the report
     assert str(tmp_path) not in text
+
+
+def test_static_checks_are_rows_beside_the_published_values():
+    """The checks are data rows: the published value from PAPER, the model's, the verdict."""
+    from model import ServoParams
+    from validation import Check, checks
+    from validation.facts import linkage_facts, n_family_facts
+    from validation.paper import ALT_LINKAGE, PAPER
+    from validation.render import checks_table
+
+    base = ServoParams()
+    alt = ServoParams.with_values(base, **ALT_LINKAGE)
+    lf, la = linkage_facts(base), linkage_facts(alt)
+    rows = [*checks.load(base, lf, la), *checks.n_family(base, n_family_facts(base))]
+    assert all(isinstance(r, Check) for r in rows)
+    f80, f_peak, m_preset, m_alt, n = rows[:5]
+    assert f80.published == f"{PAPER['F80']} N" and f80.verdict == "agrees"
+    assert f_peak.verdict == "agrees" and n.verdict == "agrees"
+    # the preset's torque peak is the report's known disagreement; the alternative linkage meets it
+    assert m_preset.verdict == "**disagrees**" and m_alt.verdict == "agrees"
+    table = checks_table(rows)
+    assert table.splitlines()[0] == "| figure | paper | model | tolerance | verdict |"
+    assert len(table.splitlines()) == 2 + len(rows)

@@ -39,6 +39,32 @@ def test_run_study_rows_and_failed_case():
     assert [r["case"] for r in rows] == [0, 1]
 
 
+def test_run_study_on_a_pool_gives_the_rows_of_one_process():
+    """The pool (batched, chunked) gives the same rows in the same order as one case at a time."""
+    from model.sweeps import run_case
+
+    sc = Scenario(t_end=1.0)
+    cases = grid_cases({"d1": ["0.25 mm", "0.75 mm", "1 mm"], "V": ["25 mL", "50 mL"]})
+    one_by_one = [run_case((P.model_dump(), c, sc.model_dump(), ("n",), False)) for c in cases]
+    for k, row in enumerate(one_by_one):
+        row["case"] = k
+    assert run_study(P, sc, cases, hold=["n"]) == one_by_one
+    assert run_study(P, sc, cases, hold=["n"], workers=2) == one_by_one
+    assert run_study(P, sc, cases, hold=["n"], map=map) == one_by_one  # a caller's own map
+
+
+def test_pool_helpers():
+    from model.batch import batch_size, batches, pool_map, run_batch
+
+    assert pool_map(abs, [-3, 1, -2], workers=2) == [3, 1, 2]
+    assert pool_map(abs, [-3], workers=4) == [3]  # one item: no pool
+    assert batch_size(10_000, 4) == 256 and batch_size(40, 4) == 2 and batch_size(0, 4) == 1
+    assert batches(list(range(7)), 3) == [[0, 1, 2], [3, 4, 5], [6]]
+    # an invalid scenario fails every case of its batch, with a row each, and does not raise
+    rows = run_batch((P.model_dump(), [{"d1": 1e-3}, {"V": 5e-5}], {"kind": "nope"}, (), False))
+    assert [r["ok"] for r in rows] == [False, False] and rows[1]["V"] == 5e-5 and rows[0]["error"]
+
+
 @pytest.mark.parametrize("name", CURVES)
 def test_static_curves(name):
     c = static_curve(name, P)
