@@ -89,9 +89,31 @@ def check_physical(model: type[BaseModel], name: str, value: Any, *, parse: bool
     return value
 
 
+def range_text(lo: float | None, hi: float | None, unit: str, display: str | None = None) -> str:
+    """An SI range shown in the display unit: the one formatter of every "allowed range".
+
+    The conversion is the unit library's (:func:`model.units.from_si`), never a hand scale; a
+    missing bound shows as ``-inf`` / ``inf``.
+
+    >>> range_text(0.05e-3, 5e-3, "m", "mm")
+    '0.05 .. 5 mm'
+    >>> import math
+    >>> range_text(0.0, math.pi / 2, "rad", "deg")
+    '0 .. 90 deg'
+    >>> range_text(0.0, None, "s")
+    '0 .. inf s'
+    """
+    shown = display or unit
+
+    def show(v: float | None, missing: str) -> str:
+        return missing if v is None else f"{_disp(v, unit, shown):g}"
+
+    return f"{show(lo, '-inf')} .. {show(hi, 'inf')} {shown}".rstrip()
+
+
 def _range_text(meta: dict[str, Any]) -> str:
-    lo, hi = meta.get("display_range", [meta.get("minimum"), meta.get("maximum")])
-    return f"{lo:g} .. {hi:g} {meta['display_unit']}"
+    """The allowed range of a field's metadata (``unit``, ``display_unit``, ``minimum``, ``maximum``)."""
+    return range_text(meta.get("minimum"), meta.get("maximum"), meta["unit"], meta.get("display_unit"))
 
 
 def error_line(exc: BaseException) -> str:

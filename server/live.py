@@ -39,6 +39,7 @@ from pydantic import ValidationError
 from scipy.integrate import solve_ivp
 
 from model import ModelError, Scenario, ServoParams
+from model.params import range_text
 from model.system import (
     FREE,
     STATES,
@@ -51,7 +52,7 @@ from model.system import (
     make_context,
     rhs,
 )
-from model.units import UnitError, to_si
+from model.units import UnitError, from_si, to_si
 
 try:  # the compiled stepping of a hybrid state (model.system.advance), where the model has it
     from model.system import advance as _compiled_advance
@@ -59,7 +60,7 @@ except ImportError:  # pragma: no cover
     _compiled_advance = None
 
 from .settings import Settings
-from .validation import complete, error_item
+from .validation import error_item, items_of
 
 DEG = math.pi / 180.0
 
@@ -120,7 +121,8 @@ class LiveSession:
             if math.isnan(float(feedforward_current(v, p))):
                 raise _err(
                     ["message", "value"],
-                    f"setpoint = {v / DEG:g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA "
+                    f"setpoint = {from_si(v, 'rad', 'deg'):g} deg cannot be held within "
+                    f"{range_text(0.0, p.i_max, 'A', 'mA')} "
                     "with these parameters",
                     msg.get("value"),
                 )
@@ -151,12 +153,7 @@ class LiveSession:
                 new = ServoParams.with_values(self.params, **values)
                 ctx = make_context(new, self._scenario_for(new))
             except ValidationError as exc:
-                items = []
-                for e in exc.errors(include_url=False):
-                    e = dict(e)
-                    e["loc"] = ["message", "values", *e.get("loc", ())]
-                    items.append(complete(e, ServoParams))
-                raise LiveError(items) from None
+                raise LiveError(items_of(exc, ["message", "values"], ServoParams)) from None
             except (ModelError, ValueError) as exc:
                 raise _err(["message", "values"], str(exc), values, "model_error") from None
             self.params, self.ctx, self.h = new, ctx, None
@@ -191,8 +188,7 @@ class LiveSession:
     @staticmethod
     def _value(msg: dict[str, Any], unit: str, display: str, lo: float, hi: float) -> float:
         raw = msg.get("value")
-        scale = DEG if display == "deg" else 1e-3
-        rng = f"allowed range {lo / scale:g} .. {hi / scale:g} {display}"
+        rng = f"allowed range {range_text(lo, hi, unit, display)}"
         if raw is None or isinstance(raw, bool):
             raise _err(["message", "value"], f"{msg.get('type')} needs a 'value'; {rng}", raw, "missing")
         try:
@@ -200,7 +196,7 @@ class LiveSession:
         except (UnitError, TypeError, ValueError) as exc:
             raise _err(["message", "value"], f"value = {raw!r}: {exc}; {rng}", raw) from None
         if not (math.isfinite(v) and lo <= v <= hi):
-            shown = v / scale if math.isfinite(v) else v
+            shown = from_si(v, unit, display) if math.isfinite(v) else v
             raise _err(["message", "value"], f"value = {shown:g} {display} is outside the {rng}", raw)
         return v
 

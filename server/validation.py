@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -18,7 +18,7 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 
 from model import ModelError, Scenario, ServoParams
-from model.params import field_meta
+from model.params import field_meta, range_text
 from model.results import SERIES
 
 from .serialize import jsonable
@@ -45,17 +45,6 @@ def _range_ctx(model: type[BaseModel] | None, field: str) -> dict[str, Any]:
     meta = field_meta(model, field)
     keys = ("unit", "display_unit", "minimum", "maximum", "display_range")
     return {k: meta[k] for k in keys if k in meta}
-
-
-def _range_text(ctx: dict[str, Any]) -> str:
-    if "display_range" in ctx:
-        lo, hi = ctx["display_range"]
-        return f"allowed range {lo:g} .. {hi:g} {ctx['display_unit']}"
-    if "minimum" in ctx or "maximum" in ctx:
-        return (
-            f"allowed range {ctx.get('minimum', '-inf')} .. {ctx.get('maximum', 'inf')} {ctx.get('unit', '')}"
-        )
-    return ""
 
 
 def _show(v: Any) -> str:
@@ -110,27 +99,44 @@ def complete(item: dict[str, Any], model: type[BaseModel] | None = None) -> dict
     if field and field not in msg:
         shown = "" if item.get("type") == "missing" else f" = {_show(item.get('input'))}"
         msg = f"{field}{shown}: {msg}"
-    if rng and "range" not in msg:
-        msg = f"{msg} ({_range_text(rng)})"
+    if rng and "range" not in msg and ("minimum" in rng or "maximum" in rng):
+        lo, hi = rng.get("minimum"), rng.get("maximum")
+        msg = f"{msg} (allowed range {range_text(lo, hi, rng.get('unit', ''), rng.get('display_unit'))})"
     return error_item(loc, msg, item.get("input"), str(item.get("type", "value_error")), ctx)
 
 
-def raise_from(exc: ValidationError | ValueError, loc: Loc, model: type[BaseModel] | None = None) -> None:
+def located(exc: ValidationError, loc: Loc) -> list[dict[str, Any]]:
+    """The one conversion of pydantic's errors to raw items, each located under ``loc``.
+
+    The items are completed (field, value and range in ``msg``) once, where they are answered:
+    by the 422 handler of :func:`install_handlers`, or by :func:`items_of` for a websocket.
+    """
+    return [{**e, "loc": [*loc, *e.get("loc", ())]} for e in exc.errors(include_url=False)]
+
+
+def items_of(exc: ValidationError, loc: Loc, model: type[BaseModel] | None = None) -> list[dict[str, Any]]:
+    """Completed error items of ``exc`` under ``loc`` (for answers that do not pass the handler)."""
+    return [complete(e, model or _guess_model(e["loc"])) for e in located(exc, loc)]
+
+
+class RequestError(RequestValidationError):
+    """A request error whose items belong to ``model`` (its fields' ranges complete the messages)."""
+
+    def __init__(self, errors: Sequence[Any], model: type[BaseModel] | None = None) -> None:
+        super().__init__(errors)
+        self.model = model
+
+
+def raise_from(exc: ValidationError | ValueError, loc: Loc, model: type[BaseModel] | None = None) -> NoReturn:
     """Re-raise a model-side error as a request error located under ``loc``."""
     if isinstance(exc, ValidationError):
-        items = []
-        for e in exc.errors(include_url=False):
-            e = dict(e)
-            e["loc"] = [*loc, *e.get("loc", ())]
-            items.append(complete(e, model or _guess_model(e["loc"])))
-        raise RequestValidationError(items) from None
-    raise RequestValidationError(
-        [error_item(loc, str(exc).strip().splitlines()[0] if str(exc) else "invalid")]
-    )
+        raise RequestError(located(exc, loc), model) from None
+    raise RequestError([error_item(loc, str(exc).strip().splitlines()[0] if str(exc) else "invalid")])
 
 
-def fail(loc: Loc, msg: str, input: Any = None, type: str = "value_error", **ctx: Any) -> None:
-    raise RequestValidationError([error_item(loc, msg, input, type, ctx)])
+def fail(loc: Loc, msg: str, input: Any = None, type: str = "value_error", **ctx: Any) -> NoReturn:
+    """Answer 422 with one item at ``loc``."""
+    raise RequestError([error_item(loc, msg, input, type, ctx)])
 
 
 # --- building model objects -----------------------------------------------------------------------
@@ -144,7 +150,6 @@ def build_params(preset: str, params: BaseModel | None, loc: Loc = ("body",)) ->
         raise_from(exc, [*loc, "params"], ServoParams)
     except ValueError as exc:
         raise_from(exc, [*loc, "preset"])
-    raise AssertionError  # pragma: no cover
 
 
 def _scenario_model(loc_tail: Sequence[Any]) -> type[BaseModel]:
@@ -163,18 +168,12 @@ def build_scenario(scenario: BaseModel | None, settings: Settings, loc: Loc = ("
     try:
         sc = Scenario(**data)
     except ValidationError as exc:
-        items = []
-        for e in exc.errors(include_url=False):
-            e = dict(e)
-            tail = list(e.get("loc", ()))
-            e["loc"] = [*loc, "scenario", *tail]
-            items.append(complete(e, _scenario_model(tail)))
-        raise RequestValidationError(items) from None
+        raise_from(exc, [*loc, "scenario"])  # the handler finds each item's model from its loc
     if sc.t_end > settings.max_t_end:
         fail(
             [*loc, "scenario", "t_end"],
-            f"t_end = {sc.t_end:g} s is past the server's limit; allowed range 0.001 .. "
-            f"{settings.max_t_end:g} s",
+            f"t_end = {sc.t_end:g} s is past the server's limit; allowed range "
+            f"{range_text(0.001, settings.max_t_end, 's')}",
             data.get("t_end"),
             "limit_exceeded",
             maximum=settings.max_t_end,
@@ -245,7 +244,8 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        items = [complete(dict(e), _guess_model(e.get("loc", ()))) for e in exc.errors()]
+        model = getattr(exc, "model", None)
+        items = [complete(dict(e), model or _guess_model(e.get("loc", ()))) for e in exc.errors()]
         return JSONResponse({"detail": items}, status_code=422)
 
     @app.exception_handler(ModelError)

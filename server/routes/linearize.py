@@ -11,8 +11,9 @@ from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 
 from model.linearize import linearize
+from model.params import range_text
 from model.scenario import Controller
-from model.units import UnitError, to_si
+from model.units import UnitError, from_si, to_si
 
 from ..deps import LimiterDep
 from ..schemas import ErrorOut, LinearizeOut, LinearizeRequest
@@ -37,12 +38,16 @@ def linearize_route(req: LinearizeRequest, limiter: LimiterDep) -> Any:
     try:
         theta = to_si(req.theta, "rad")
     except UnitError as exc:
-        fail(["body", "theta"], f"theta: {exc}; allowed range 0 .. 90 deg (exclusive)", req.theta)
+        fail(
+            ["body", "theta"],
+            f"theta: {exc}; allowed range {range_text(0.0, p.theta_max, 'rad', 'deg')} (exclusive)",
+            req.theta,
+        )
     if not (math.isfinite(theta) and 0.0 < theta < p.theta_max):
         fail(
             ["body", "theta"],
-            f"theta = {math.degrees(theta):g} deg is outside the "
-            f"allowed range 0 .. {np.rad2deg(p.theta_max):g} deg (exclusive: the piston must be free)",
+            f"theta = {from_si(theta, 'rad', 'deg'):g} deg is outside the allowed range "
+            f"{range_text(0.0, p.theta_max, 'rad', 'deg')} (exclusive: the piston must be free)",
             req.theta,
         )
     if req.w_min >= req.w_max:
