@@ -125,7 +125,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.limiter = RunLimiter(settings)
-    app.state.live_sessions = 0
     # the job store opens (and creates) the database now, so a bad path fails at start-up
     app.state.jobs = None
     install_handlers(app)

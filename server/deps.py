@@ -1,4 +1,4 @@
-"""Shared dependencies of the routes: the settings, the run limiter, the job token."""
+"""Shared dependencies of the routes: the settings, the server's limits, the job token."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import hmac
 import threading
 from collections import Counter
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
@@ -22,50 +22,82 @@ def get_settings(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-class RunLimiter:
-    """At most ``max_concurrent_runs`` simulations at once, and a few open streams per client.
+class Limit:
+    """At most ``most`` holders at once, per key (one key, ``""``, for a server-wide limit).
 
-    A request past a limit is refused at once (503 / 429) rather than queued: a queue would hold
+    The one limiter type of the server: simulations, streams per client and live sessions. A
+    request past the limit is refused at once with :class:`~server.validation.Overloaded`
+    (``status`` 503, or 429 for a per-client limit) rather than queued: a queue would hold
     connections open and hide the overload from the client.
+
+    >>> lim = Limit(1, "{most} runs are running, the server's limit")
+    >>> with lim.hold():
+    ...     lim.active()
+    1
+    >>> lim.acquire(); lim.acquire()
+    Traceback (most recent call last):
+    ...
+    server.validation.Overloaded: 1 runs are running, the server's limit
     """
 
-    def __init__(self, settings: Settings) -> None:
-        self.max_runs = settings.max_concurrent_runs
-        self.max_streams = settings.max_streams_per_client
-        self._runs = threading.BoundedSemaphore(self.max_runs)
+    def __init__(self, most: int, refusal: str, status: int = 503) -> None:
+        self.most, self.refusal, self.status = most, refusal, status
         self._lock = threading.Lock()
-        self._streams: Counter[str] = Counter()
-        self.active = 0
+        self._held: Counter[str] = Counter()
+
+    def acquire(self, key: str = "") -> None:
+        """Take a slot, or raise :class:`Overloaded` (the 503/429 answer) when none is free."""
+        with self._lock:
+            if self._held[key] >= self.most:
+                raise Overloaded(self.refusal.format(most=self.most), status=self.status)
+            self._held[key] += 1
+
+    def release(self, key: str = "") -> None:
+        with self._lock:
+            self._held[key] -= 1
+            if self._held[key] <= 0:
+                del self._held[key]
 
     @contextmanager
-    def run(self) -> Iterator[None]:
-        if not self._runs.acquire(blocking=False):
-            raise Overloaded(f"{self.max_runs} simulations are running, the server's limit; retry shortly")
-        with self._lock:
-            self.active += 1
+    def hold(self, key: str = "") -> Iterator[None]:
+        """A slot for the ``with`` block."""
+        self.acquire(key)
         try:
             yield
         finally:
-            with self._lock:
-                self.active -= 1
-            self._runs.release()
+            self.release(key)
 
-    @contextmanager
-    def stream(self, client: str) -> Iterator[None]:
+    def active(self, key: str | None = None) -> int:
+        """Slots held under ``key``, or in all (``None``)."""
         with self._lock:
-            if self._streams[client] >= self.max_streams:
-                raise Overloaded(
-                    f"{self.max_streams} streams are open from this client, the server's limit",
-                    status=429,
-                )
-            self._streams[client] += 1
-        try:
-            yield
-        finally:
-            with self._lock:
-                self._streams[client] -= 1
-                if self._streams[client] <= 0:
-                    del self._streams[client]
+            return sum(self._held.values()) if key is None else self._held[key]
+
+
+class RunLimiter:
+    """The server's limits, each a :class:`Limit`: simulations at once (``max_concurrent_runs``),
+    open streams per client (``max_streams_per_client``) and live sessions (``max_live_sessions``)."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.runs = Limit(
+            settings.max_concurrent_runs, "{most} simulations are running, the server's limit; retry shortly"
+        )
+        self.streams = Limit(
+            settings.max_streams_per_client,
+            "{most} streams are open from this client, the server's limit",
+            status=429,
+        )
+        self.live = Limit(settings.max_live_sessions, "{most} live sessions are open, the server's limit")
+
+    @property
+    def active(self) -> int:
+        """Simulations running now."""
+        return self.runs.active()
+
+    def run(self) -> AbstractContextManager[None]:
+        return self.runs.hold()
+
+    def stream(self, client: str) -> AbstractContextManager[None]:
+        return self.streams.hold(client)
 
 
 def get_limiter(request: Request) -> RunLimiter:

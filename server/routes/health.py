@@ -36,6 +36,6 @@ async def health(request: Request) -> Health:
         versions=v,
         jobs=counts,
         dask=bool(request.app.state.settings.dask_scheduler),
-        live_sessions=request.app.state.live_sessions,
+        live_sessions=request.app.state.limiter.live.active(),
         runs=request.app.state.limiter.active,
     )

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import threading
-
 from fastapi import APIRouter, Query, WebSocket
 
 from ..live import origin_allowed, run_session
+from ..validation import Overloaded, error_item
 
 router = APIRouter(tags=["live"])
-
-_lock = threading.Lock()
 
 
 @router.websocket("/api/live")
@@ -26,31 +23,16 @@ async def live(
     if not origin_allowed(ws, settings):
         await ws.close(code=1008, reason="origin not allowed")
         return
-    with _lock:
-        busy = app.state.live_sessions >= settings.max_live_sessions
-        if not busy:
-            app.state.live_sessions += 1
-    if busy:
+    limit = app.state.limiter.live
+    try:
+        limit.acquire()
+    except Overloaded as exc:
         await ws.accept()
-        await ws.send_json(
-            {
-                "type": "error",
-                "detail": [
-                    {
-                        "loc": [],
-                        "msg": f"{settings.max_live_sessions} live sessions are open, the server's limit",
-                        "type": "overloaded",
-                        "input": None,
-                        "ctx": {},
-                    }
-                ],
-            }
-        )
+        await ws.send_json({"type": "error", "detail": [error_item([], str(exc), None, "overloaded")]})
         await ws.close(code=1013)
         return
     try:
         await ws.accept()
         await run_session(ws, settings, preset, speed)
     finally:
-        with _lock:
-            app.state.live_sessions -= 1
+        limit.release()
