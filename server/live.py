@@ -30,8 +30,9 @@ import json
 import math
 import time
 from collections import deque
+from collections.abc import Callable, Coroutine
 from dataclasses import replace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from fastapi import WebSocket, WebSocketDisconnect
@@ -115,68 +116,89 @@ class LiveSession:
         if not isinstance(msg, dict):
             raise _err(["message"], "a message must be a JSON object with a 'type'", msg, "dict_type")
         kind = msg.get("type")
-        p = self.params
-        if kind == "setpoint":
-            v = self._value(msg, "rad", "deg", 0.0, p.theta_max)
-            if math.isnan(float(feedforward_current(v, p))):
-                raise _err(
-                    ["message", "value"],
-                    f"setpoint = {from_si(v, 'rad', 'deg'):g} deg cannot be held within "
-                    f"{range_text(0.0, p.i_max, 'A', 'mA')} "
-                    "with these parameters",
-                    msg.get("value"),
-                )
-            self.setpoint, self.mode = v, "closed_loop"
-            self._retarget()
-        elif kind == "current":
-            self.current = self._value(msg, "A", "mA", 0.0, p.i_max)
-            self.mode = "open_loop"
-            self._retarget()
-        elif kind == "mode":
-            value = msg.get("value")
-            if value not in ("closed_loop", "open_loop"):
-                raise _err(
-                    ["message", "value"],
-                    f"mode = {value!r}; allowed: closed_loop, open_loop",
-                    value,
-                    "literal_error",
-                )
-            if value == "open_loop" and self.mode == "closed_loop":
-                self.current = float(np.clip(command(self.t, self.x, self.ctx)[0], 0.0, p.i_max))
-            self.mode = value
-            self._retarget()
-        elif kind == "params":
-            values = msg.get("values", msg.get("value"))
-            if not isinstance(values, dict):
-                raise _err(["message", "values"], "values must be an object of parameter overrides", values)
-            try:
-                new = ServoParams.with_values(self.params, **values)
-                ctx = make_context(new, self._scenario_for(new))
-            except ValidationError as exc:
-                raise LiveError(items_of(exc, ["message", "values"], ServoParams)) from None
-            except (ModelError, ValueError) as exc:
-                raise _err(["message", "values"], str(exc), values, "model_error") from None
-            self.params, self.ctx, self.h = new, ctx, None
-            self.x[1] = min(max(self.x[1], 0.0), ctx.stroke)
-            if self.x[1] in (0.0, ctx.stroke):
-                self.x[2] = 0.0
-                self.seg = _mode_at_rest(self.x, ctx)
-        elif kind == "speed":
-            self.speed = self._number(msg, 1e-3, 100.0)
-        elif kind == "pause":
-            self.paused = True
-        elif kind == "resume":
-            self.paused = False
-        elif kind == "reset":
-            self.reset()
-        else:
+        handler = self._HANDLERS.get(kind) if isinstance(kind, str) else None
+        if handler is None:
             raise _err(
                 ["message", "type"],
-                f"type = {kind!r}; allowed: setpoint, current, mode, params, speed, pause, resume, reset",
+                f"type = {kind!r}; allowed: {', '.join(self._HANDLERS)}",
                 kind,
                 "literal_error",
             )
+        handler(self, msg)
         return {"type": "ack", "of": kind}
+
+    def _on_setpoint(self, msg: dict[str, Any]) -> None:
+        p = self.params
+        v = self._value(msg, "rad", "deg", 0.0, p.theta_max)
+        if math.isnan(float(feedforward_current(v, p))):
+            raise _err(
+                ["message", "value"],
+                f"setpoint = {from_si(v, 'rad', 'deg'):g} deg cannot be held within "
+                f"{range_text(0.0, p.i_max, 'A', 'mA')} with these parameters",
+                msg.get("value"),
+            )
+        self.setpoint, self.mode = v, "closed_loop"
+        self._retarget()
+
+    def _on_current(self, msg: dict[str, Any]) -> None:
+        self.current = self._value(msg, "A", "mA", 0.0, self.params.i_max)
+        self.mode = "open_loop"
+        self._retarget()
+
+    def _on_mode(self, msg: dict[str, Any]) -> None:
+        value = msg.get("value")
+        if value not in ("closed_loop", "open_loop"):
+            raise _err(
+                ["message", "value"],
+                f"mode = {value!r}; allowed: closed_loop, open_loop",
+                value,
+                "literal_error",
+            )
+        if value == "open_loop" and self.mode == "closed_loop":
+            self.current = float(np.clip(command(self.t, self.x, self.ctx)[0], 0.0, self.params.i_max))
+        self.mode = value
+        self._retarget()
+
+    def _on_params(self, msg: dict[str, Any]) -> None:
+        values = msg.get("values", msg.get("value"))
+        if not isinstance(values, dict):
+            raise _err(["message", "values"], "values must be an object of parameter overrides", values)
+        try:
+            new = ServoParams.with_values(self.params, **values)
+            ctx = make_context(new, self._scenario_for(new))
+        except ValidationError as exc:
+            raise LiveError(items_of(exc, ["message", "values"], ServoParams)) from None
+        except (ModelError, ValueError) as exc:
+            raise _err(["message", "values"], str(exc), values, "model_error") from None
+        self.params, self.ctx, self.h = new, ctx, None
+        self.x[1] = min(max(self.x[1], 0.0), ctx.stroke)
+        if self.x[1] in (0.0, ctx.stroke):
+            self.x[2] = 0.0
+            self.seg = _mode_at_rest(self.x, ctx)
+
+    def _on_speed(self, msg: dict[str, Any]) -> None:
+        self.speed = self._number(msg, 1e-3, 100.0)
+
+    def _on_pause(self, msg: dict[str, Any]) -> None:
+        self.paused = True
+
+    def _on_resume(self, msg: dict[str, Any]) -> None:
+        self.paused = False
+
+    def _on_reset(self, msg: dict[str, Any]) -> None:
+        self.reset()
+
+    # the message types in the order the error names them
+    _HANDLERS: ClassVar[dict[str, Callable[[LiveSession, dict[str, Any]], None]]] = {
+        "setpoint": _on_setpoint,
+        "current": _on_current,
+        "mode": _on_mode,
+        "params": _on_params,
+        "speed": _on_speed,
+        "pause": _on_pause,
+        "resume": _on_resume,
+        "reset": _on_reset,
+    }
 
     def _scenario_for(self, p: ServoParams) -> Scenario:
         if self.mode == "closed_loop":
@@ -292,12 +314,7 @@ class LiveSession:
             self.advance(dt_wall * self.speed)
         except ModelError as exc:
             self.paused = True
-            replies.append(
-                {
-                    "type": "error",
-                    "detail": [error_item(["session"], str(exc), None, "model_error")],
-                }
-            )
+            replies.append(_error(["session"], str(exc), None, "model_error"))
         return replies, self.state()
 
 
@@ -312,13 +329,48 @@ def origin_allowed(ws: WebSocket, settings: Settings) -> bool:
     return origin.split("://", 1)[-1].rstrip("/") == host
 
 
+def _error(loc: list[Any], msg: str, input: Any = None, type: str = "value_error") -> dict[str, Any]:
+    """The ``error`` message of one item."""
+    return {"type": "error", "detail": [error_item(loc, msg, input, type)]}
+
+
+def _frame_error(text: str | None, count: int, settings: Settings) -> dict[str, Any] | None:
+    """Why a received frame (the ``count``-th of this second) is dropped, or None to read it."""
+    if count > settings.max_ws_messages_per_s:
+        return _error(
+            ["message"],
+            f"more than {settings.max_ws_messages_per_s:g} messages per second; this one was dropped",
+            None,
+            "rate_limited",
+        )
+    if text is None:  # a binary frame: answered, not fatal to the session
+        return _error(
+            ["message"], "binary frames are not accepted; send JSON text messages", None, "message_type"
+        )
+    if len(text) > settings.max_ws_message_bytes:
+        return _error(
+            ["message"],
+            f"message of {len(text)} bytes is past the limit of {settings.max_ws_message_bytes} bytes",
+            None,
+            "limit_exceeded",
+        )
+    return None
+
+
+async def _open(ws: WebSocket, preset: str, speed: float) -> LiveSession | None:
+    """A new session, or None after telling the client why there is none (and closing)."""
+    try:
+        return await asyncio.to_thread(LiveSession, preset, speed)
+    except (ValidationError, ValueError) as exc:
+        await ws.send_json(_error(["query", "preset"], str(exc), preset))
+        await ws.close(code=1008)
+        return None
+
+
 async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: float) -> None:
     """Serve one accepted websocket until the client goes away."""
-    try:
-        session = await asyncio.to_thread(LiveSession, preset, speed)
-    except (ValidationError, ValueError) as exc:
-        await ws.send_json({"type": "error", "detail": [error_item(["query", "preset"], str(exc), preset)]})
-        await ws.close(code=1008)
+    session = await _open(ws, preset, speed)
+    if session is None:
         return
     inbox: deque[Any] = deque()
     send_lock = asyncio.Lock()
@@ -339,62 +391,15 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
             if now - window_start >= 1.0:
                 window_start, count = now, 0
             count += 1
-            if count > settings.max_ws_messages_per_s:
-                await send(
-                    {
-                        "type": "error",
-                        "detail": [
-                            error_item(
-                                ["message"],
-                                f"more than {settings.max_ws_messages_per_s:g} messages per second; "
-                                "this one was dropped",
-                                None,
-                                "rate_limited",
-                            )
-                        ],
-                    }
-                )
+            problem = _frame_error(text, count, settings)
+            if problem is not None:
+                await send(problem)
                 continue
-            if text is None:  # a binary frame: answered, not fatal to the session
-                await send(
-                    {
-                        "type": "error",
-                        "detail": [
-                            error_item(
-                                ["message"],
-                                "binary frames are not accepted; send JSON text messages",
-                                None,
-                                "message_type",
-                            )
-                        ],
-                    }
-                )
-                continue
-            if len(text) > settings.max_ws_message_bytes:
-                await send(
-                    {
-                        "type": "error",
-                        "detail": [
-                            error_item(
-                                ["message"],
-                                f"message of {len(text)} bytes is past the limit of "
-                                f"{settings.max_ws_message_bytes} bytes",
-                                None,
-                                "limit_exceeded",
-                            )
-                        ],
-                    }
-                )
-                continue
+            assert text is not None
             try:
                 inbox.append(json.loads(text))
             except ValueError as exc:
-                await send(
-                    {
-                        "type": "error",
-                        "detail": [error_item(["message"], f"not JSON: {exc}", text[:200], "json_invalid")],
-                    }
-                )
+                await send(_error(["message"], f"not JSON: {exc}", text[:200], "json_invalid"))
 
     async def ticker() -> None:
         last = time.monotonic()
@@ -414,7 +419,12 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
 
-    tasks = [asyncio.create_task(receive()), asyncio.create_task(ticker())]
+    await _until_first_ends(receive(), ticker())
+
+
+async def _until_first_ends(*jobs: Coroutine[Any, Any, None]) -> None:
+    """Run the tasks until one ends, cancel the others; re-raise an unexpected failure."""
+    tasks = [asyncio.create_task(j) for j in jobs]
     try:
         done, _pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
     finally:

@@ -69,7 +69,7 @@ def mat_bytes(series: dict[str, Any], metrics: dict[str, Any] | None = None) -> 
             s: {k: (np.nan if v is None else v) for k, v in m.items()} for s, m in metrics.items()
         }
     buf = io.BytesIO()
-    savemat(buf, data, do_compression=True)
+    savemat(buf, data, do_compression=True)  # type: ignore[arg-type]  # scipy writes file objects too
     return buf.getvalue()
 
 

@@ -155,7 +155,7 @@ def build_params(preset: str, params: BaseModel | None, loc: Loc = ("body",)) ->
 def _scenario_model(loc_tail: Sequence[Any]) -> type[BaseModel]:
     from model.scenario import Controller, Profile, Solver
 
-    parts = {"controller": Controller, "solver": Solver, "profile": Profile}
+    parts: dict[str, type[BaseModel]] = {"controller": Controller, "solver": Solver, "profile": Profile}
     for x in loc_tail:
         if x in parts:
             return parts[x]
