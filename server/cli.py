@@ -1,4 +1,4 @@
-"""The ``apu-servo`` command line: serve, simulate, static, sweep, reproduce.
+"""The ``apu-servo`` command line: serve, simulate, static, sweep, params, reproduce.
 
 Bad input exits with status 2 and one line on stderr naming the field, the value and the range.
 """
@@ -124,6 +124,74 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         _write(args, rows_csv(rows))
 
 
+def params_listing() -> dict[str, Any]:
+    """Every parameter from its one home (:func:`model.params.parameter_table`) with each preset's value.
+
+    A physical field has its SI ``unit``, ``display_unit``, ``minimum`` / ``maximum`` (SI) and
+    ``range`` (the display text); a choice field (a Literal) its ``choices``; every field its
+    ``group`` when the metadata has one, and ``presets`` (name -> value, SI).
+    """
+    from model.params import PRESET_DESCRIPTIONS, PRESETS, ServoParams, parameter_table, range_text
+
+    presets = {name: ServoParams.preset(name) for name in PRESETS}
+    rows = []
+    for row in parameter_table(ServoParams):
+        name = row["name"]
+        out: dict[str, Any] = {"name": name}
+        for key in ("unit", "display_unit", "minimum", "maximum", "group", "choices", "nullable"):
+            if key in row:
+                out[key] = row[key]
+        if "unit" in row and ("minimum" in row or "maximum" in row):
+            out["range"] = range_text(
+                row.get("minimum"), row.get("maximum"), row["unit"], row["display_unit"]
+            )
+        out["presets"] = {k: getattr(p, name) for k, p in presets.items()}
+        out["description"] = row["description"]
+        rows.append(out)
+    return {"parameters": rows, "presets": dict(PRESET_DESCRIPTIONS)}
+
+
+def _shown(value: Any, row: dict[str, Any]) -> str:
+    """A preset's value in the field's display unit (``-`` when not set)."""
+    from model.units import from_si
+
+    if value is None:
+        return "-"
+    if isinstance(value, float) and "unit" in row:
+        try:
+            return f"{from_si(value, row['unit'], row['display_unit']):.6g}"
+        except Exception:  # a display unit the unit library does not know: SI
+            return f"{value:.6g}"
+    return str(value)
+
+
+def _table(listing: dict[str, Any]) -> str:
+    """An aligned text table of :func:`params_listing`, values in display units."""
+    names = list(listing["presets"])
+    grouped = any("group" in r for r in listing["parameters"])
+    head = ["name", "unit", "display", "range", *(["group"] if grouped else []), *names]
+    lines = [head]
+    for r in listing["parameters"]:
+        rng = r.get("range") or (" | ".join(r["choices"]) if "choices" in r else "")
+        cells = [r["name"], r.get("unit", ""), r.get("display_unit", ""), rng]
+        if grouped:
+            cells.append(str(r.get("group", "")))
+        cells += [_shown(r["presets"][n], r) for n in names]
+        lines.append(cells)
+    widths = [max(len(row[j]) for row in lines) for j in range(len(head))]
+    return "\n".join(
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip() for row in lines
+    )
+
+
+def cmd_params(args: argparse.Namespace) -> None:
+    listing = params_listing()
+    if args.format == "json":
+        _write(args, json.dumps(jsonable(listing)))
+    else:
+        _write(args, _table(listing))
+
+
 def cmd_reproduce(args: argparse.Namespace) -> None:
     from .reproduce import reproduce
 
@@ -219,6 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     sp.add_argument("--format", choices=["json", "csv"], default="csv")
     sp.set_defaults(func=cmd_sweep)
+
+    sp = sub.add_parser("params", help="every parameter: units, range, group, choices, preset values")
+    sp.add_argument("--format", choices=["text", "json"], default="text")
+    sp.add_argument("-o", "--output", help="write to FILE instead of stdout")
+    sp.set_defaults(func=cmd_params)
 
     sp = sub.add_parser("reproduce", help="regenerate docs/validation.md and its plots")
     sp.add_argument("-o", "--output-dir", default="docs")
