@@ -74,7 +74,7 @@ def test_simulate_series_selection_csv_and_mat(http: httpx.Client) -> None:
     assert set(body["series"]) == {"t", "p2", "theta"}
     csv = http.post("/api/simulate", params={"format": "csv"}, json=req)
     assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
-    lines = csv.text.strip().splitlines()
+    lines = [line for line in csv.text.strip().splitlines() if not line.startswith("#")]
     assert lines[0] == "t [s],p2 [Pa],theta [rad]" and len(lines) == 52
     assert float(lines[-1].split(",")[1]) == pytest.approx(body["series"]["p2"][-1])
     nd = http.post("/api/simulate", params={"format": "ndjson"}, json=req)
@@ -173,7 +173,7 @@ def test_static_curves(http: httpx.Client, curve: str) -> None:
 
 def test_static_csv_params_and_errors(http: httpx.Client) -> None:
     r = http.post("/api/static/flapper", params={"format": "csv"}, json={"params": {"d1": "0.75 mm"}})
-    assert r.status_code == 200 and r.text.startswith("gap [m]")
+    assert r.status_code == 200 and r.text.split("\n", 1)[1].startswith("gap [m]")  # after the versions
     assert http.post("/api/static/flapper").status_code == 200  # the body is optional
     r = http.post("/api/static/spring", json={})
     assert r.status_code == 422 and detail(r)[0]["loc"] == ["path", "curve"]

@@ -12,8 +12,10 @@ from .params import PRESETS, ServoParams
 from .results import SERIES, SimResult
 from .scenario import Controller, Profile, Scenario, Solver
 from .system import ModelError, Simulation, feedforward_current, iter_simulation, simulate
+from .version import MODEL_VERSION
 
 __all__ = [
+    "MODEL_VERSION",
     "PRESETS",
     "SERIES",
     "Controller",

@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from .serialize import error_line, jsonable, mat_bytes, rows_csv, series_csv
+from .serialize import error_line, jsonable, mat_bytes, result_payload, rows_csv, series_csv, stamped
 
 
 def _kv(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -70,7 +70,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
 
     r = simulate(_params(args), _scenario(args), n_points=args.n_points, dt=args.dt)
     if args.format == "json":
-        _write(args, json.dumps(jsonable(r.to_dict())))
+        _write(args, json.dumps(result_payload(r)))
     elif args.format == "csv":
         _write(args, series_csv({"t": r.t, **r.series}, r.units))
     else:
@@ -84,7 +84,7 @@ def cmd_static(args: argparse.Namespace) -> None:
 
     c = static_curve(args.curve, _params(args), n=args.n_points)
     if args.format == "json":
-        _write(args, json.dumps(jsonable(c.to_dict())))
+        _write(args, json.dumps(stamped(jsonable(c.to_dict()))))
     else:
         _write(args, series_csv(c.columns, c.units))
 
@@ -118,7 +118,9 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     if args.format == "json":
         _write(
             args,
-            json.dumps(jsonable({"vary": vary, "hold": hold, "scenario": sc.model_dump(), "rows": rows})),
+            json.dumps(
+                stamped(jsonable({"vary": vary, "hold": hold, "scenario": sc.model_dump(), "rows": rows}))
+            ),
         )
     else:
         _write(args, rows_csv(rows))

@@ -236,6 +236,8 @@ class JobAccepted(BaseModel):
 
 
 class JobResults(BaseModel):
+    format_version: int = Field(description="Version of the export layout (see docs/api.md).")
+    model_version: int = Field(description="Version of what the model computes (model.MODEL_VERSION).")
     id: str
     state: JobState
     progress: Progress
@@ -280,6 +282,8 @@ class ParamsOut(BaseModel):
 
 
 class SimulateOut(BaseModel):
+    format_version: int = Field(description="Version of the export layout (see docs/api.md).")
+    model_version: int = Field(description="Version of what the model computes (model.MODEL_VERSION).")
     params: dict[str, Any]
     scenario: dict[str, Any]
     units: dict[str, str]
@@ -291,6 +295,8 @@ class SimulateOut(BaseModel):
 
 
 class StaticOut(BaseModel):
+    format_version: int = Field(description="Version of the export layout (see docs/api.md).")
+    model_version: int = Field(description="Version of what the model computes (model.MODEL_VERSION).")
     name: str
     units: dict[str, str]
     columns: dict[str, list[float | None]]

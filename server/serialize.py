@@ -1,4 +1,13 @@
-"""Turning model results into JSON, CSV and MATLAB files: one place for every output format."""
+"""Turning model results into JSON, CSV and MATLAB files: one place for every output format.
+
+Every export carries two versions (:func:`versions`): :data:`FORMAT_VERSION`, the layout of the
+export (bumped when a key or a column is renamed, moved or removed), and
+:data:`model.MODEL_VERSION`, what the model computes. JSON has them as top-level keys
+``format_version`` and ``model_version``; CSV as a first comment line
+``# apu-servo format_version=1 model_version=1`` (``pandas.read_csv(..., comment="#")`` and
+``numpy.loadtxt`` skip it); a MAT file as the scalar variables ``format_version`` and
+``model_version``.
+"""
 
 from __future__ import annotations
 
@@ -10,8 +19,42 @@ from typing import Any
 import numpy as np
 
 from model.params import error_line
+from model.version import MODEL_VERSION
 
-__all__ = ["error_line", "jsonable", "mat_bytes", "result_payload", "rows_csv", "series_csv"]
+__all__ = [
+    "FORMAT_VERSION",
+    "csv_comment",
+    "error_line",
+    "jsonable",
+    "mat_bytes",
+    "result_payload",
+    "rows_csv",
+    "series_csv",
+    "stamped",
+    "versions",
+]
+
+FORMAT_VERSION: int = 1
+"""Version of the export layout (JSON keys, CSV columns and comment line, MAT variables)."""
+
+
+def versions() -> dict[str, int]:
+    """The format and model versions every export carries.
+
+    >>> sorted(versions())
+    ['format_version', 'model_version']
+    """
+    return {"format_version": FORMAT_VERSION, "model_version": MODEL_VERSION}
+
+
+def stamped(payload: dict[str, Any]) -> dict[str, Any]:
+    """A JSON export's body with the versions first."""
+    return {**versions(), **payload}
+
+
+def csv_comment() -> str:
+    """The first line of every CSV export: ``# apu-servo format_version=1 model_version=1``."""
+    return "# apu-servo " + " ".join(f"{k}={v}" for k, v in versions().items()) + "\n"
 
 
 def jsonable(obj: Any) -> Any:
@@ -33,9 +76,11 @@ def jsonable(obj: Any) -> Any:
 
 
 def series_csv(series: dict[str, Any], units: dict[str, str]) -> str:
-    """A CSV table, one column per series, units in the header (``p2 [Pa]``)."""
+    """A CSV table, one column per series, units in the header (``p2 [Pa]``), after the
+    versions' comment line."""
     names = list(series)
     buf = io.StringIO()
+    buf.write(csv_comment())
     w = csv.writer(buf, lineterminator="\n")
     w.writerow([f"{n} [{units.get(n, '')}]" for n in names])
     cols = [np.asarray(series[n], dtype=float) for n in names]
@@ -45,13 +90,15 @@ def series_csv(series: dict[str, Any], units: dict[str, str]) -> str:
 
 
 def rows_csv(rows: list[dict[str, Any]]) -> str:
-    """A CSV table of study rows (one per case); the column set is the union, in first-seen order."""
+    """A CSV table of study rows (one per case), after the versions' comment line; the column
+    set is the union, in first-seen order."""
     cols: list[str] = []
     for r in rows:
         for k in r:
             if k != "series" and k not in cols:
                 cols.append(k)
     buf = io.StringIO()
+    buf.write(csv_comment())
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
     for r in rows:
@@ -60,10 +107,12 @@ def rows_csv(rows: list[dict[str, Any]]) -> str:
 
 
 def mat_bytes(series: dict[str, Any], metrics: dict[str, Any] | None = None) -> bytes:
-    """A MATLAB .mat file (v5) with one variable per series and a ``metrics`` struct."""
+    """A MATLAB .mat file (v5): one variable per series, a ``metrics`` struct and the scalars
+    ``format_version`` and ``model_version``."""
     from scipy.io import savemat
 
     data: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+    data.update(versions())
     if metrics:
         data["metrics"] = {
             s: {k: (np.nan if v is None else v) for k, v in m.items()} for s, m in metrics.items()
@@ -74,5 +123,5 @@ def mat_bytes(series: dict[str, Any], metrics: dict[str, Any] | None = None) -> 
 
 
 def result_payload(result: Any, series: list[str] | None = None) -> dict[str, Any]:
-    """The JSON body of a simulation: params, scenario, units, series and metrics."""
-    return jsonable(result.to_dict(series))
+    """The JSON body of a simulation: the versions, params, scenario, units, series and metrics."""
+    return stamped(jsonable(result.to_dict(series)))

@@ -51,7 +51,7 @@ def test_bad_input_one_clear_line(args, words):
 
 def test_csv_and_mat(tmp_path):
     out = cli("simulate", "--set", "d1=0.75mm", "--format", "csv", "--n-points", "11")
-    lines = out.stdout.strip().splitlines()
+    lines = [line for line in out.stdout.strip().splitlines() if not line.startswith("#")]
     assert lines[0].startswith("t [s],p2 [Pa]") and len(lines) == 12
     f = tmp_path / "run.mat"
     cli("simulate", "--format", "mat", "-o", str(f))
@@ -63,7 +63,7 @@ def test_static_and_sweep():
     d = json.loads(cli("static", "n_family").stdout)
     assert "p2_n0.32" in d["columns"]
     out = cli("sweep", "--vary", "d1=0.5mm,1mm", "--hold", "n", "--workers", "1").stdout
-    rows = out.strip().splitlines()
+    rows = [line for line in out.strip().splitlines() if not line.startswith("#")]
     assert len(rows) == 3 and "p2.settling_time_2pct" in rows[0]
     grid = cli(
         "sweep", "--vary", "V=25mL,50mL", "--vary", "T2=130degC,180degC", "--workers", "2", "--format", "json"

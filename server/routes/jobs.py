@@ -23,7 +23,7 @@ from ..schemas import (
     MonteCarloJob,
     SweepJob,
 )
-from ..serialize import rows_csv
+from ..serialize import rows_csv, stamped
 from ..settings import Settings
 from ..validation import build_params, build_scenario, fail, raise_from
 
@@ -223,7 +223,8 @@ def job_results(
     series: Annotated[bool, Query(description="Include each case's series (jobs with with_series).")] = False,
 ) -> Response:
     """One row per finished case, in case order (``case`` is its index); a running job gives the
-    rows so far. CSV: a header row and one row per case."""
+    rows so far. Both carry the format and model versions (JSON: ``format_version`` and
+    ``model_version``; CSV: a first comment line, then a header row and one row per case)."""
     job = _get(request, job_id)
     rows = _runner(request).store.rows(job_id, with_series=series and format == "json")
     if format == "csv":
@@ -233,7 +234,8 @@ def job_results(
             headers={"Content-Disposition": f'attachment; filename="job-{job_id}.csv"'},
         )
     out = _out(job)
-    return JSONResponse({"id": job_id, "state": out["state"], "progress": out["progress"], "rows": rows})
+    body = {"id": job_id, "state": out["state"], "progress": out["progress"], "rows": rows}
+    return JSONResponse(stamped(body))
 
 
 @router.delete("/api/jobs/{job_id}", response_model=JobOut, responses=NOT_FOUND, summary="Cancel a job")

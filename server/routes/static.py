@@ -11,7 +11,7 @@ from model.static import static_curve
 
 from ..deps import LimiterDep
 from ..schemas import ErrorOut, StaticOut, StaticRequest
-from ..serialize import jsonable, series_csv
+from ..serialize import jsonable, series_csv, stamped
 from ..validation import build_params
 
 router = APIRouter(tags=["static"])
@@ -41,4 +41,4 @@ def static_route(
         c = static_curve(curve, p, n=req.n_points)
     if format == "csv":
         return Response(series_csv(c.columns, c.units), media_type="text/csv")
-    return JSONResponse(jsonable(c.to_dict()))
+    return JSONResponse(stamped(jsonable(c.to_dict())))
