@@ -82,7 +82,7 @@ def origin_allowed(origin: str | None, host: str | None, settings: Settings) -> 
     if origin in settings.allowed_origins:
         return True
     parts = urlsplit(origin)
-    return bool(host) and parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
+    return host is not None and parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
 
 
 def _asset_path(path: str) -> Path:

@@ -423,7 +423,11 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
 
-    await _until_first_ends(receive(), ticker())
+    try:
+        await _until_first_ends(receive(), ticker())
+    finally:
+        if feed is not None:  # scene hook: the session ended
+            feed(None)
 
 
 async def _until_first_ends(*jobs: Coroutine[Any, Any, None]) -> None:
@@ -435,8 +439,6 @@ async def _until_first_ends(*jobs: Coroutine[Any, Any, None]) -> None:
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-        if feed is not None:  # scene hook: the session ended
-            feed(None)
     for t in done:
         exc = t.exception()
         if exc is not None and not isinstance(exc, (WebSocketDisconnect, RuntimeError, ConnectionError)):

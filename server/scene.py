@@ -821,7 +821,7 @@ class SceneHub:
         except ViserChanged:
             log.exception("scene: cannot read a viser client's session")
             path = None
-        sid = (parse_qs(urlsplit(path).query).get("session") or [None])[0] if path else None
+        sid = parse_qs(urlsplit(path).query).get("session", [""])[0] if path else ""
         # an untagged client (viser reached directly): a scene of its own
         return sid or f"client-{client.client_id}"
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import types
 import typing
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchema, create_model
 
@@ -57,7 +57,7 @@ def _input_type(ann: Any) -> Any:
         return list[_input_type(arg)]  # type: ignore[misc]
     if origin is dict:
         k, v = typing.get_args(ann)
-        return dict[k, _input_type(v)]  # type: ignore[valid-type]
+        return dict[k, _input_type(v)]  # type: ignore[valid-type,misc]
     return ann
 
 
@@ -82,9 +82,16 @@ def input_model(model: type[BaseModel], name: str | None = None) -> type[BaseMod
     return out
 
 
-ParamsIn = input_model(ServoParams, "ParamsIn")
-ScenarioIn = input_model(Scenario, "ScenarioIn")
-PresetName = Literal[tuple(PRESETS)]  # type: ignore[valid-type]
+if TYPE_CHECKING:  # the generated models, as a type checker can see them
+    ParamsIn = BaseModel
+    ScenarioIn = BaseModel
+    ControllerIn = BaseModel
+    PresetName = str
+else:
+    ParamsIn = input_model(ServoParams, "ParamsIn")
+    ScenarioIn = input_model(Scenario, "ScenarioIn")
+    ControllerIn = input_model(Scenario.model_fields["controller"].annotation)
+    PresetName = Literal[tuple(PRESETS)]
 
 
 class Output(BaseModel):
@@ -117,8 +124,8 @@ class SimulateRequest(BaseModel):
         },
     )
     preset: PresetName = Field("paper", description="Base parameter set: " + ", ".join(PRESETS))
-    params: ParamsIn = Field(default_factory=ParamsIn, description="Overrides of the preset.")  # type: ignore[valid-type]
-    scenario: ScenarioIn = Field(default_factory=ScenarioIn, description="What the run does.")  # type: ignore[valid-type]
+    params: ParamsIn = Field(default_factory=ParamsIn, description="Overrides of the preset.")
+    scenario: ScenarioIn = Field(default_factory=ScenarioIn, description="What the run does.")
     output: Output = Field(default_factory=Output)
 
 
@@ -140,7 +147,7 @@ class StaticRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     preset: PresetName = "paper"
-    params: ParamsIn = Field(default_factory=ParamsIn)  # type: ignore[valid-type]
+    params: ParamsIn = Field(default_factory=ParamsIn)
     n_points: int | None = Field(None, ge=2, le=10_001, description="Points of the curve.")
 
 
@@ -149,9 +156,9 @@ class LinearizeRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     preset: PresetName = "paper"
-    params: ParamsIn = Field(default_factory=ParamsIn)  # type: ignore[valid-type]
+    params: ParamsIn = Field(default_factory=ParamsIn)
     theta: Number = Field("45 deg", description="Operating point: plate opening (rad or '45 deg').")
-    controller: input_model(Scenario.model_fields["controller"].annotation) | None = Field(  # type: ignore[misc]
+    controller: ControllerIn | None = Field(
         None, description="Gains for the loop margins (default: the model's controller)."
     )
     w_min: float = Field(0.1, gt=0, le=1e6, description="Lowest Bode angular frequency (rad/s).")
@@ -165,8 +172,8 @@ class LinearizeRequest(BaseModel):
 class _JobBase(BaseModel):
     model_config = ConfigDict(extra="forbid")
     preset: PresetName = "paper"
-    params: ParamsIn = Field(default_factory=ParamsIn, description="The base of every case.")  # type: ignore[valid-type]
-    scenario: ScenarioIn = Field(default_factory=ScenarioIn)  # type: ignore[valid-type]
+    params: ParamsIn = Field(default_factory=ParamsIn, description="The base of every case.")
+    scenario: ScenarioIn = Field(default_factory=ScenarioIn)
     hold: list[Literal["n"]] = Field(
         default_factory=list, description="['n'] keeps the throttling ratio n by scaling d2."
     )

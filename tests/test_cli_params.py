@@ -62,19 +62,14 @@ def test_output_file(tmp_path):
     assert json.loads(f.read_text())["parameters"][0]["name"] == "p1"
 
 
-def test_a_group_in_the_metadata_gets_a_column(monkeypatch):
-    import model.params
+def test_every_parameter_is_listed_with_its_group():
+    from model.params import GROUPS
     from server.cli import _table, params_listing
 
-    real = model.params.parameter_table
-
-    def grouped(m=ServoParams):
-        return [{**r, "group": "restrictions"} if r["name"] == "d1" else r for r in real(m)]
-
-    monkeypatch.setattr(model.params, "parameter_table", grouped)
     listing = params_listing()
     rows = {r["name"]: r for r in listing["parameters"]}
-    assert rows["d1"]["group"] == "restrictions" and "group" not in rows["d2"]
+    assert all(r["group"] in GROUPS for r in rows.values())
     lines = _table(listing).splitlines()
     assert lines[0].split()[4] == "group"
-    assert next(line for line in lines if line.startswith("d1 ")).split()[7] == "restrictions"
+    d1 = next(line for line in lines if line.startswith("d1 "))
+    assert rows["d1"]["group"].split()[0] in d1

@@ -29,7 +29,7 @@ from ..validation import build_params, build_scenario, fail, raise_from
 
 router = APIRouter(tags=["jobs"], dependencies=[Depends(require_token)])
 
-NOT_FOUND = {404: {"model": ErrorOut, "description": "No job with this id."}}
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut, "description": "No job with this id."}}
 
 
 def _runner(request: Request) -> Any:
