@@ -261,7 +261,8 @@ def test_run_fills_plots(page):
     assert len(body["series"]["t"]) == 601 and "metrics" in body
     with page.expect_download() as dl:
         page.click("#export-csv")
-    header = Path(dl.value.path()).read_text().splitlines()[0]
+    first, header = Path(dl.value.path()).read_text().splitlines()[:2]
+    assert first.startswith("# apu-servo format_version=")  # the versions line (docs/api.md)
     assert header.startswith("t [s],p2 [Pa]")
     # the time cursor follows the clock
     page.evaluate("setPlaying(false); setTime(1.5)")
