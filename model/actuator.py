@@ -10,28 +10,29 @@ forces press it there, and on again when the net force exceeds the static fricti
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .aero import load_force
 from .linkage import y_of_theta
+from .types import Real
 
 if TYPE_CHECKING:
     from .params import ServoParams
 
 
-def drive_force(p2: Any, y: Any, theta: Any, p: ServoParams) -> Any:
+def drive_force(p2: Real, y: Real, theta: Real, p: ServoParams) -> Real:
     """Net force (N) on the piston without damping and friction: pressure - spring - load."""
     return (p2 * p.A1 - p.p0 * p.A01) - spring_force(y, p) - load_force(theta, p)
 
 
-def spring_force(y: Any, p: ServoParams) -> Any:
+def spring_force(y: Real, p: ServoParams) -> Real:
     """Return-spring force ``ky (y + y0) = ky y + preload`` (N); also right for ky = 0."""
     return p.ky * np.asarray(y, dtype=float) + p.preload
 
 
-def friction_force(v: Any, p: ServoParams) -> Any:
+def friction_force(v: Real, p: ServoParams) -> Real:
     r"""Piston friction f (N) opposing the velocity v.
 
     ``smooth`` (the paper preset): :math:`f = F_c \tanh(v / v_s)`.
@@ -50,12 +51,12 @@ def static_friction(p: ServoParams) -> float:
     return float(p.Fs if p.friction == "stribeck" else p.Fc)
 
 
-def acceleration(p2: Any, y: Any, v: Any, theta: Any, p: ServoParams) -> Any:
+def acceleration(p2: Real, y: Real, v: Real, theta: Real, p: ServoParams) -> Real:
     """Piston acceleration (m/s^2) off the stops, Eq. 9 solved for y''."""
     return (drive_force(p2, y, theta, p) - p.By * v - friction_force(v, p)) / p.my
 
 
-def holding_pressure(theta: Any, p: ServoParams) -> Any:
+def holding_pressure(theta: Real, p: ServoParams) -> Real:
     """Chamber pressure p2 (Pa abs) that statically holds opening theta, no friction (Eq. 9 at rest).
 
     ``p2 = (p0 A01 + ky (y + y0) + F(theta)) / A1``. It peaks (about 64 kPa gauge near 67 deg
@@ -66,7 +67,7 @@ def holding_pressure(theta: Any, p: ServoParams) -> Any:
     return (p.p0 * p.A01 + spring_force(y_of_theta(theta, p), p) + load_force(theta, p)) / p.A1
 
 
-def static_opening(p2: Any, p: ServoParams, *, n_grid: int = 1801) -> Any:
+def static_opening(p2: Real, p: ServoParams, *, n_grid: int = 1801) -> Real:
     """Static opening theta (rad) reached from the closed stop at chamber pressure p2.
 
     The plate opens until the holding pressure first equals p2 (the stable, rising branch); below
@@ -75,7 +76,7 @@ def static_opening(p2: Any, p: ServoParams, *, n_grid: int = 1801) -> Any:
     """
     p2 = np.asarray(p2, dtype=float)
     grid = np.linspace(0.0, p.theta_max, n_grid)
-    ph = holding_pressure(grid, p)
+    ph = np.asarray(holding_pressure(grid, p))
     # first index where the holding pressure exceeds p2 (the piston stops there)
     exceeds = ph[None, :] >= p2.reshape(-1, 1)
     first = np.where(exceeds.any(axis=1), exceeds.argmax(axis=1), n_grid - 1)

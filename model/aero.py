@@ -8,11 +8,12 @@ extrapolation.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .linkage import dy_dtheta
+from .types import Real
 
 if TYPE_CHECKING:
     from .params import ServoParams
@@ -20,7 +21,7 @@ if TYPE_CHECKING:
 RAD2DEG = 180.0 / np.pi
 
 
-def load_force(theta: Any, p: ServoParams) -> Any:
+def load_force(theta: Real, p: ServoParams) -> Real:
     r"""Load force F (N) on the piston at plate opening theta (rad), Eq. 12.
 
     .. math:: F(\theta) = \sum_{i=1}^{3} a_i \sin(b_i\,\theta_{deg} + c_i)
@@ -32,7 +33,7 @@ def load_force(theta: Any, p: ServoParams) -> Any:
     return p.load_scale * f
 
 
-def load_torque(theta: Any, p: ServoParams) -> Any:
+def load_torque(theta: Real, p: ServoParams) -> Real:
     r"""Aerodynamic torque M (N m) on the plate shaft, Eq. 11 by virtual work.
 
     .. math:: M = F \, \frac{dy}{d\theta}

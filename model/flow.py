@@ -11,9 +11,11 @@ area ``pi d2 x1`` is capped at the nozzle bore ``pi d2^2 / 4``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .types import Real
 
 if TYPE_CHECKING:
     from .params import ServoParams
@@ -26,11 +28,11 @@ def critical_ratio(k: float) -> float:
     return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
 
 
-def _psi_raw(r: Any, k: float) -> Any:
+def _psi_raw(r: Real, k: float) -> Real:
     return np.sqrt(np.maximum(2.0 * k / (k - 1.0) * (r ** (2.0 / k) - r ** ((k + 1.0) / k)), 0.0))
 
 
-def flow_function(r: Any, k: float) -> Any:
+def flow_function(r: Real, k: float) -> Real:
     r"""Dimensionless flow function of a pressure ratio ``r = p_down/p_up`` in [0, 1].
 
     .. math::
@@ -46,7 +48,7 @@ def flow_function(r: Any, k: float) -> Any:
     return np.where(r > PR_LAMINAR, lam, turb)
 
 
-def orifice_flow(area: Any, cd: float, pa: Any, ta: Any, pb: Any, tb: Any, k: float, R: float) -> Any:
+def orifice_flow(area: Real, cd: float, pa: Real, ta: Real, pb: Real, tb: Real, k: float, R: float) -> Real:
     r"""Mass flow (kg/s) from side a to side b through a restriction, Eqs. 2-3.
 
     .. math:: Q = C\,A\,\frac{p_u}{\sqrt{R T_u}}\,\psi(p_d/p_u)\,\mathrm{sign}(p_a - p_b)
@@ -70,22 +72,22 @@ def area_orifice(p: ServoParams) -> float:
     return float(np.pi * p.d1**2 / 4.0)
 
 
-def area_curtain(x1: Any, p: ServoParams) -> Any:
+def area_curtain(x1: Real, p: ServoParams) -> Real:
     """Nozzle-baffle curtain area ``pi d2 x1``, capped at the bore ``pi d2^2/4`` (m^2)."""
     return np.pi * p.d2 * np.clip(np.asarray(x1, dtype=float), 0.0, p.d2 / 4.0)
 
 
-def q_in(p2: Any, p: ServoParams) -> Any:
+def q_in(p2: Real, p: ServoParams) -> Real:
     """Q1 (kg/s): supply p1 through the fixed orifice into the chamber, Eq. 2."""
     return orifice_flow(area_orifice(p), p.C1, p.p1, p.T_supply, p2, p.T2, p.k, p.R)
 
 
-def q_out(p2: Any, x1: Any, p: ServoParams) -> Any:
+def q_out(p2: Real, x1: Real, p: ServoParams) -> Real:
     """Q2 (kg/s): chamber through the nozzle-baffle curtain (gap x1) to ambient p0, Eq. 3."""
     return orifice_flow(area_curtain(x1, p), p.C1, p2, p.T2, p.p0, p.T2, p.k, p.R)
 
 
-def static_pressure(x1: Any, p: ServoParams, *, iterations: int = 80) -> Any:
+def static_pressure(x1: Real, p: ServoParams, *, iterations: int = 80) -> Real:
     """Static chamber pressure p2 (Pa abs) at gap x1, the root of Q1(p2) = Q2(p2, x1).
 
     Q1 falls and Q2 rises with p2, so the root in [p0, p1] is unique; vectorised bisection finds
@@ -103,7 +105,7 @@ def static_pressure(x1: Any, p: ServoParams, *, iterations: int = 80) -> Any:
     return out if out.ndim else float(out)
 
 
-def gap_for_pressure(p2: Any, p: ServoParams) -> Any:
+def gap_for_pressure(p2: Real, p: ServoParams) -> Real:
     """Inverse of :func:`static_pressure`: the gap x1 (m) whose static pressure is p2.
 
     Q2 is proportional to the capped curtain area, so ``x1 = Q1(p2) / (dQ2/dx1)``. NaN where p2

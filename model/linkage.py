@@ -12,24 +12,24 @@ All functions are pure and take numpy arrays as well as floats.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .types import FloatArray, Real
 
 if TYPE_CHECKING:
     from .params import ServoParams
 
-ArrayLike = Any
 
-
-def _pin_x(theta: ArrayLike, l1: float, l2: float, b0: float, g0: float) -> Any:
+def _pin_x(theta: Real, l1: float, l2: float, b0: float, g0: float) -> Real:
     """x of the piston pin C for opening theta (the second half of Eq. 10)."""
     e = l2 * np.sin(b0) - l1 * np.sin(g0)
     h = e - l2 * np.sin(theta + b0)
     return l2 * np.cos(theta + b0) + np.sqrt(np.maximum(l1**2 - h**2, 0.0))
 
 
-def stroke_of(theta: ArrayLike, l1: float, l2: float, b0: float, g0: float) -> Any:
+def stroke_of(theta: Real, l1: float, l2: float, b0: float, g0: float) -> Real:
     r"""Piston stroke y from the plate opening theta, Eq. 10.
 
     .. math::
@@ -41,12 +41,12 @@ def stroke_of(theta: ArrayLike, l1: float, l2: float, b0: float, g0: float) -> A
     return _pin_x(0.0, l1, l2, b0, g0) - _pin_x(theta, l1, l2, b0, g0)
 
 
-def y_of_theta(theta: ArrayLike, p: ServoParams) -> Any:
+def y_of_theta(theta: Real, p: ServoParams) -> Real:
     """Stroke y (m) at plate opening theta (rad), Eq. 10."""
     return stroke_of(theta, p.l1, p.l2, p.b0, p.g0)
 
 
-def dy_dtheta(theta: ArrayLike, p: ServoParams) -> Any:
+def dy_dtheta(theta: Real, p: ServoParams) -> Real:
     r"""Transmission ratio dy/dtheta (m/rad), the derivative of Eq. 10.
 
     .. math::
@@ -59,14 +59,14 @@ def dy_dtheta(theta: ArrayLike, p: ServoParams) -> Any:
     return p.l2 * np.sin(theta + p.b0) - h * p.l2 * np.cos(theta + p.b0) / root
 
 
-def rod_angle(theta: ArrayLike, p: ServoParams) -> Any:
+def rod_angle(theta: Real, p: ServoParams) -> Real:
     """Angle of the connecting rod to the stroke axis (rad); near 90 deg the linkage locks."""
     e = p.l2 * np.sin(p.b0) - p.l1 * np.sin(p.g0)
     h = e - p.l2 * np.sin(theta + p.b0)
     return np.arcsin(np.clip(np.abs(h) / p.l1, 0.0, 1.0))
 
 
-def theta_of_y(y: ArrayLike, p: ServoParams, *, iterations: int = 60) -> Any:
+def theta_of_y(y: Real, p: ServoParams, *, iterations: int = 60) -> Real:
     """Inverse of Eq. 10: plate opening theta (rad) for a stroke y (m), by vectorised bisection.
 
     y(theta) rises monotonically over 0..90 deg for an assembled, non-locking linkage (see
@@ -84,7 +84,7 @@ def theta_of_y(y: ArrayLike, p: ServoParams, *, iterations: int = 60) -> Any:
     return out if out.ndim else float(out)
 
 
-def joints(theta: ArrayLike, p: ServoParams) -> dict[str, Any]:
+def joints(theta: Real, p: ServoParams) -> dict[str, FloatArray]:
     """Positions (m) of every joint in the mechanism's plane, for the 3D scene.
 
     Returns a dict of ``(..., 2)`` arrays: ``shaft`` (O, the plate shaft), ``crank_pin`` (B),

@@ -17,6 +17,7 @@ from .flow import static_pressure
 from .linkage import dy_dtheta, y_of_theta
 from .params import ServoParams
 from .torque_motor import baffle_displacement, gap
+from .types import FloatArray, Real
 
 N_FAMILY = (1.28, 0.94, 0.64, 0.48, 0.32)
 CURVES = ("torque_motor", "flapper", "actuator", "chain", "n_family")
@@ -44,12 +45,16 @@ def _currents(p: ServoParams, n: int) -> np.ndarray:
     return np.linspace(0.0, p.i_max, n)
 
 
+def _arrays(cols: dict[str, Real]) -> dict[str, FloatArray]:
+    return {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+
+
 def torque_motor_curve(p: ServoParams, n: int = 101) -> StaticCurve:
     """Eq. 1: baffle displacement and gap against current."""
     i = _currents(p, n)
     return StaticCurve(
         "torque_motor",
-        {"current": i, "xc": baffle_displacement(i, p), "gap": gap(i, p)},
+        _arrays({"current": i, "xc": baffle_displacement(i, p), "gap": gap(i, p)}),
         {"current": "A", "xc": "m", "gap": "m"},
     )
 
@@ -60,12 +65,14 @@ def flapper_curve(p: ServoParams, n: int = 101) -> StaticCurve:
     x1 = np.linspace(0.0, p.lc0, n)
     return StaticCurve(
         "flapper",
-        {
-            "gap": x1,
-            "p2_of_gap": static_pressure(x1, p),
-            "current": i,
-            "p2_of_current": static_pressure(gap(i, p), p),
-        },
+        _arrays(
+            {
+                "gap": x1,
+                "p2_of_gap": static_pressure(x1, p),
+                "current": i,
+                "p2_of_current": static_pressure(gap(i, p), p),
+            }
+        ),
         {"gap": "m", "p2_of_gap": "Pa", "current": "A", "p2_of_current": "Pa"},
         {"n": p.n},
     )
@@ -77,18 +84,20 @@ def actuator_curve(p: ServoParams, n: int = 91) -> StaticCurve:
     The curve is not monotonic: past its peak the plate is statically unstable at constant p2.
     """
     th = np.linspace(0.0, p.theta_max, n)
-    ph = holding_pressure(th, p)
+    ph = np.asarray(holding_pressure(th, p))
     k = int(np.argmax(ph))
     return StaticCurve(
         "actuator",
-        {
-            "theta": th,
-            "p2": ph,
-            "y": y_of_theta(th, p),
-            "F": load_force(th, p),
-            "M": load_torque(th, p),
-            "dy_dtheta": dy_dtheta(th, p),
-        },
+        _arrays(
+            {
+                "theta": th,
+                "p2": ph,
+                "y": y_of_theta(th, p),
+                "F": load_force(th, p),
+                "M": load_torque(th, p),
+                "dy_dtheta": dy_dtheta(th, p),
+            }
+        ),
         {"theta": "rad", "p2": "Pa", "y": "m", "F": "N", "M": "N*m", "dy_dtheta": "m/rad"},
         {"peak_p2": float(ph[k]), "peak_theta": float(th[k]), "breakaway_p2": p.breakaway_pressure},
     )
@@ -102,7 +111,7 @@ def chain_curve(p: ServoParams, n: int = 101) -> StaticCurve:
     th = static_opening(p2, p)
     return StaticCurve(
         "chain",
-        {"current": i, "gap": x1, "p2": p2, "theta": th},
+        _arrays({"current": i, "gap": x1, "p2": p2, "theta": th}),
         {"current": "A", "gap": "m", "p2": "Pa", "theta": "rad"},
     )
 
@@ -116,7 +125,7 @@ def n_family(p: ServoParams, ns: tuple[float, ...] = N_FAMILY, n: int = 101) -> 
     for nn in ns:
         q = p.with_n(nn)
         key = f"p2_n{nn:g}"
-        cols[key] = static_pressure(x1, q)
+        cols[key] = np.asarray(static_pressure(x1, q))
         units[key] = "Pa"
         d2[key] = q.d2
     return StaticCurve("n_family", cols, units, {"n": list(ns), "d2": d2})

@@ -112,7 +112,7 @@ def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, 
     """
     check_assembly(p)
     theta_grid = np.linspace(0.0, p.theta_max, _N_TABLE)
-    y_grid = y_of_theta(theta_grid, p)
+    y_grid = np.asarray(y_of_theta(theta_grid, p))
     raw = feedforward_current(theta_grid, p)
     # out of reach below (the nozzle cannot vent enough: 0 mA) or above (i_max)
     ph = holding_pressure(theta_grid, p)

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .types import Real
 
 if TYPE_CHECKING:
     from .params import ServoParams
 
 
-def baffle_displacement(i: Any, p: ServoParams) -> Any:
+def baffle_displacement(i: Real, p: ServoParams) -> Real:
     r"""Baffle displacement xc (m) at coil current i (A), Eq. 1.
 
     .. math:: x_c = a_0 i^2 + b_0 i + c_0
@@ -22,12 +24,12 @@ def baffle_displacement(i: Any, p: ServoParams) -> Any:
     return p.tm_a0 * i**2 + p.tm_b0 * i + p.tm_c0
 
 
-def gap(i: Any, p: ServoParams) -> Any:
+def gap(i: Real, p: ServoParams) -> Real:
     """Nozzle-baffle gap x1 = lc0 - xc (m), never negative (the baffle seats on the nozzle)."""
     return np.maximum(p.lc0 - baffle_displacement(i, p), 0.0)
 
 
-def current_for_gap(x1: Any, p: ServoParams) -> Any:
+def current_for_gap(x1: Real, p: ServoParams) -> Real:
     """Inverse of :func:`gap`: the current (A) on the rising branch of Eq. 1 giving gap x1.
 
     NaN where no current in 0..i_max gives that gap.
@@ -46,6 +48,6 @@ def current_for_gap(x1: Any, p: ServoParams) -> Any:
     return i if np.ndim(i) else float(i)
 
 
-def armature_rate(i_arm: Any, i_cmd: Any, p: ServoParams) -> Any:
+def armature_rate(i_arm: Real, i_cmd: Real, p: ServoParams) -> Real:
     """Extension: first-order lag of the armature, ``di/dt = (i_cmd - i)/tau_tm``."""
     return (i_cmd - i_arm) / p.tau_tm if p.tau_tm > 0 else np.zeros_like(np.asarray(i_arm))

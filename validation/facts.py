@@ -78,9 +78,9 @@ def linkage_facts(p: ServoParams) -> dict[str, float]:
         "g0": p.g0 / DEG,
         "stroke_mm": p.stroke_eff * 1e3,
         "M_peak_deg": float(th[int(np.argmax(M))]) / DEG,
-        "M_peak": float(M.max()),
+        "M_peak": float(np.max(M)),
         "F_peak_deg": float(th[int(np.argmax(F))]) / DEG,
-        "rod_max_deg": float(rod_angle(th, p).max()) / DEG,
+        "rod_max_deg": float(np.max(rod_angle(th, p))) / DEG,
         "ph80": float(kpa_g(holding_pressure(80 * DEG, p), p)),
         "ph_peak": float(ph[k]),
         "ph_peak_deg": float(th[k]) / DEG,
@@ -97,7 +97,7 @@ def _n_facts(
     c = np.polyfit(x, p2, 1)
     rng = float(p2.max() - p2.min())
     nonlin = float(np.abs(p2 - np.polyval(c, x)).max()) / rng * 100.0
-    ph = holding_pressure(th, q)
+    ph = np.asarray(holding_pressure(th, q))
     k = int(np.argmax(ph))
     p_lo = float(static_pressure(gap(0.0, q), q))  # the least p2 the torque motor can give
     th_lo = float(static_opening(p_lo, q)) / DEG
