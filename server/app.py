@@ -125,7 +125,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.limiter = RunLimiter(settings)
-    # the job store opens (and creates) the database now, so a bad path fails at start-up
+    # the job store is opened (and created) by the lifespan, when the server starts: a bad path
+    # fails the start-up, while an app built for a test that never starts holds no database
     app.state.jobs = None
     install_handlers(app)
     for r in ROUTERS:
