@@ -390,6 +390,22 @@ def test_two_pages_have_their_own_scenes(page, base_url):
         other.close()
 
 
+def test_share_link_carries_the_versions(page, base_url):
+    v = page.evaluate("S.meta.versions")
+    assert f"v={v['format_version']}.{v['model_version']}" in page.url
+    other = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        p2 = other.new_page()
+        p2.set_default_timeout(60_000)
+        # a link made under another model version still opens, and says what may differ
+        p2.goto(base_url + "/?v=1.999&preset=paper&kind=angle_step&target=70&t_end=1")
+        p2.wait_for_function("S.runCount >= 1 && !S.busy")
+        p2.wait_for_function("document.querySelector('#message').textContent.includes('version 999')")
+        assert f"runs version {v['model_version']}" in p2.locator("#message").inner_text()
+    finally:
+        other.close()
+
+
 def test_studies_one_click(page):
     page.click("button[data-tab='tab-studies']")
     for study, title in [

@@ -296,6 +296,9 @@ class ParamsOut(BaseModel):
     scenario_schema: dict[str, Any]
     controller: list[dict[str, Any]] = Field(description="The closed-loop controller's fields.")
     scenario_kinds: list[str]
+    versions: dict[str, int] = Field(
+        description="format_version and model_version: a share link or session carries them"
+    )
     solver_methods: list[str]
     static_curves: list[str]
     paper_studies: dict[str, dict[str, Any]] = Field(

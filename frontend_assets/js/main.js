@@ -10,7 +10,7 @@
  */
 import { $, $$, S } from "./state.js";
 import { api, say } from "./api.js";
-import { applyQuery, buildController, buildPanel, resetController, scenarioChanged, setPreset, shareQuery } from "./panel.js";
+import { applyQuery, buildController, buildPanel, resetController, scenarioChanged, setPreset, shareQuery, versionNote } from "./panel.js";
 import { autoRun, clearCompare, exportCsv, exportJson, keepRun, runNow } from "./runs.js";
 import { drawPlots } from "./plots.js";
 import { setPlaying, setTime } from "./playback.js";
@@ -69,6 +69,8 @@ async function main() {
   applyQuery(q);
   document.body.dataset.ready = "1";
   await runNow({ play: true });
+  const note = versionNote(q);
+  if (note) say(note, "error");
 }
 
 // for the browser tests and the console: the page's state and its clock

@@ -180,6 +180,8 @@ export function scenarioChanged() {
 
 export function shareQuery() {
   const q = new URLSearchParams();
+  // the versions the link was made under: a later model that computes otherwise says so on open
+  q.set("v", `${S.meta.versions.format_version}.${S.meta.versions.model_version}`);
   q.set("preset", $("#preset").value);
   q.set("kind", $("#sc-kind").value);
   if ($("#sc-kind").value === "current_step") q.set("current", $("#sc-current").value); else q.set("target", $("#sc-target").value);
@@ -195,6 +197,15 @@ export function shareQuery() {
     if (el && ctrlValue(el) !== el.dataset.default) q.set(`c.${d.name}`, ctrlValue(el));
   }
   return q;
+}
+
+/** A note when a link was made under another model version (null when it matches or is unversioned). */
+export function versionNote(q) {
+  const v = q.get("v");
+  if (!v) return null;
+  const model = Number(v.split(".")[1]);
+  const now = S.meta.versions.model_version;
+  return model === now ? null : `This link was made with model version ${model}; the server runs version ${now}, so its results may differ (see the CHANGELOG).`;
 }
 
 export function applyQuery(q) {

@@ -18,7 +18,7 @@ from model.static import CURVES
 from model.sweeps import PAPER_STUDIES
 
 from ..schemas import ParamsOut
-from ..serialize import jsonable
+from ..serialize import jsonable, versions
 
 router = APIRouter(tags=["params"])
 
@@ -44,6 +44,7 @@ def _table() -> dict[str, Any]:
             "scenario_kinds": list(typing.get_args(Scenario.model_fields["kind"].annotation)),
             "solver_methods": list(typing.get_args(Solver.model_fields["method"].annotation)),
             "static_curves": list(CURVES),
+            "versions": versions(),
             "paper_studies": {
                 name: {"values": list(s["values"]), "hold": list(s["hold"]), "reference": s["reference"]}
                 for name, s in PAPER_STUDIES.items()
