@@ -124,7 +124,8 @@ def test_404(jc: TestClient) -> None:
     assert jc.get("/api/jobs/nope").status_code == 404
     assert jc.get("/api/jobs/nope/results").status_code == 404
     assert jc.delete("/api/jobs/nope").status_code == 404
-    assert "nope" in jc.get("/api/jobs/nope").json()["detail"]
+    (item,) = jc.get("/api/jobs/nope").json()["detail"]  # the one error shape, as the schema says
+    assert "nope" in item["msg"] and item["type"] == "http_404"
 
 
 @pytest.mark.parametrize(

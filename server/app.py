@@ -22,7 +22,7 @@ from .deps import RunLimiter
 from .jobs import JobRunner
 from .routes import ROUTERS
 from .settings import Settings
-from .validation import install_handlers
+from .validation import TotalErrors, install_handlers
 
 log = logging.getLogger("apu_servo")
 
@@ -139,6 +139,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["content-type", "authorization"],
         )
+    app.add_middleware(TotalErrors)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     return app
 

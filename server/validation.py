@@ -8,6 +8,8 @@ handlers in :func:`install_handlers` turn them, and :class:`model.ModelError`, i
 
 from __future__ import annotations
 
+import json
+import logging
 import math
 from collections.abc import Sequence
 from typing import Any, NoReturn
@@ -16,6 +18,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from model import ModelError, Scenario, ServoParams
 from model.params import field_meta, range_text
@@ -25,6 +28,16 @@ from .serialize import jsonable
 from .settings import Settings
 
 Loc = Sequence[str | int]
+log = logging.getLogger("apu_servo")
+MAX_ECHO_DEPTH = 8  # an echoed input nested deeper than this is cut (it is echoed, not parsed)
+
+
+class ErrorResponse(JSONResponse):
+    """An error body, written as ASCII JSON: any input it echoes (a lone UTF-16 surrogate, say)
+    can be written, where UTF-8 would raise while the response is being sent."""
+
+    def render(self, content: Any) -> bytes:
+        return json.dumps(content, ensure_ascii=True, allow_nan=False, separators=(",", ":")).encode()
 
 
 class Overloaded(Exception):
@@ -69,13 +82,15 @@ def error_item(
     }
 
 
-def _safe(v: Any) -> Any:
+def _safe(v: Any, depth: int = 0) -> Any:
     if isinstance(v, BaseException):
         return str(v)
+    if depth > MAX_ECHO_DEPTH and isinstance(v, (dict, list, tuple)):
+        return "..."
     if isinstance(v, dict):
-        return {str(k): _safe(x) for k, x in v.items()}
+        return {str(k): _safe(x, depth + 1) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_safe(x) for x in v]
+        return [_safe(x, depth + 1) for x in v]
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, (str, int, float, bool)) or v is None:
@@ -239,20 +254,77 @@ def _guess_model(loc: Sequence[Any]) -> type[BaseModel] | None:
     return None
 
 
+# exceptions that a hostile input can raise deep in a library (a number of hundreds of digits, JSON
+# nested thousands deep, text that cannot be encoded): the request's fault, answered 422
+_INPUT_FAULTS = (OverflowError, RecursionError, UnicodeError)
+
+
+class TotalErrors:
+    """ASGI middleware: an exception that no handler answered becomes JSON in the one shape, a 422
+    for the input faults (:data:`_INPUT_FAULTS`) and a 500 otherwise, as long as the response has
+    not started; it is logged, not re-raised, so the server never answers in plain text or resets
+    the connection."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def watch(message: dict[str, Any]) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, receive, watch)
+        except Exception as exc:
+            if started:
+                raise
+            await _fault_response(scope, exc)(scope, receive, send)
+
+
+def _fault_response(scope: dict[str, Any], exc: Exception) -> ErrorResponse:
+    if isinstance(exc, _INPUT_FAULTS):
+        msg = f"the request cannot be read: {type(exc).__name__}: {str(exc)[:200]}"
+        return ErrorResponse({"detail": [error_item([], msg, None, "input_fault")]}, status_code=422)
+    log.error("unexpected error on %s %s", scope.get("method"), scope.get("path"), exc_info=exc)
+    item = error_item([], "internal error: the server could not answer this request", None, "internal")
+    return ErrorResponse({"detail": [item]}, status_code=500)
+
+
 def install_handlers(app: FastAPI) -> None:
-    """422 for client input (validation and model errors), 503/429 for overload."""
+    """Every error is JSON in one shape, ``{"detail": [items]}``: 422 for client input (validation
+    and model errors), the HTTP errors (400, 401, 404, 405, ...) with their status, 503/429 for
+    overload, and 500 for a fault of the server's own; the error path itself cannot fail on what
+    it echoes (:class:`ErrorResponse`)."""
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
         model = getattr(exc, "model", None)
         items = [complete(dict(e), model or _guess_model(e.get("loc", ()))) for e in exc.errors()]
-        return JSONResponse({"detail": items}, status_code=422)
+        return ErrorResponse({"detail": items}, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail
+        if isinstance(detail, list):
+            items = [
+                error_item(d.get("loc", []), str(d.get("msg", "")), None, str(d.get("type", "")))
+                for d in detail
+            ]
+        else:
+            items = [error_item([], str(detail), None, f"http_{exc.status_code}")]
+        return ErrorResponse({"detail": items}, status_code=exc.status_code, headers=exc.headers)
 
     @app.exception_handler(ModelError)
     async def _model(request: Request, exc: ModelError) -> JSONResponse:
         msg = str(exc).strip() or "the model cannot run these inputs"
         item = error_item(["body"], msg, None, "model_error")
-        return JSONResponse({"detail": [item]}, status_code=422)
+        return ErrorResponse({"detail": [item]}, status_code=422)
 
     @app.exception_handler(StreamOver)
     async def _stream_over(request: Request, exc: StreamOver) -> Response:
@@ -261,7 +333,7 @@ def install_handlers(app: FastAPI) -> None:
     @app.exception_handler(Overloaded)
     async def _overloaded(request: Request, exc: Overloaded) -> JSONResponse:
         item = error_item([], str(exc), None, "overloaded")
-        return JSONResponse(
+        return ErrorResponse(
             {"detail": [item]},
             status_code=exc.status,
             headers={"Retry-After": str(exc.retry_after)},

@@ -207,6 +207,8 @@ def _query_request(
         data = json.loads(request)
     except ValueError as exc:
         fail(list(loc), f"request is not valid JSON: {exc}", request[:200], "json_invalid")
+    except RecursionError:
+        fail(list(loc), "request is nested too deeply to be read", request[:200], "json_invalid")
     if not isinstance(data, dict):
         fail(list(loc), "request must be a JSON object", data, "dict_type")
     if pace is not None:
