@@ -24,6 +24,10 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.settings import Settings
 
+# starlette's TestClient sends "Host: testserver": the tests' servers answer it too (the loopback
+# names are the default; test_hardening_exposure checks that a foreign Host is refused)
+os.environ.setdefault("APU_SERVO_ALLOWED_HOSTS", json.dumps(["127.0.0.1", "localhost", "testserver"]))
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

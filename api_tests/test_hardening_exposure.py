@@ -9,6 +9,7 @@ runs as a non-root user; the repository holds no secrets.
 from __future__ import annotations
 
 import re
+import socket
 import subprocess
 from pathlib import Path
 
@@ -88,6 +89,45 @@ def test_websockets_refuse_a_foreign_origin(scene_server, origin: str) -> None:
         with pytest.raises(InvalidStatus) as info:
             connect(base + path, origin=origin, subprotocols=protos, open_timeout=30)  # type: ignore[arg-type]
         assert info.value.response.status_code == 403, (path, origin)
+
+
+def _upgrade(port: int, path: str, host: str, origin: str | None) -> str:
+    """A websocket handshake on a raw socket with the Host and Origin given; the status line back."""
+    lines = [
+        f"GET {path} HTTP/1.1",
+        f"Host: {host}",
+        "Upgrade: websocket",
+        "Connection: Upgrade",
+        "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==",
+        "Sec-WebSocket-Version: 13",
+        *([f"Origin: {origin}"] if origin else []),
+    ]
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
+        try:
+            return sock.recv(4096).decode("latin-1").split("\r\n", 1)[0]
+        except (ConnectionResetError, TimeoutError):
+            return "refused"
+
+
+@pytest.mark.parametrize("path", ["/api/live", "/viser", "/scene?session=abcdefgh12345678"])
+def test_dns_rebinding_is_refused(scene_server, path: str) -> None:
+    """A rebound name (evil.example resolving to 127.0.0.1) with Origin == Host: not 101."""
+    srv, _ = scene_server
+    evil = f"evil.example:{srv.port}"
+    assert " 101 " not in _upgrade(srv.port, path, evil, f"http://{evil}")
+    # and over HTTP: the job route does not take a job for a foreign Host
+    r = httpx.post(f"{srv.url}/api/jobs", json={"kind": "cases", "cases": [{}]}, headers={"Host": evil})
+    assert r.status_code == 400
+
+
+@pytest.mark.parametrize(
+    "origin", ["ftp://127.0.0.1:{port}", "null", "127.0.0.1:{port}", "http://evil.example"]
+)
+def test_live_refuses_an_origin_of_another_scheme_or_host(scene_server, origin: str) -> None:
+    srv, _ = scene_server
+    status = _upgrade(srv.port, "/api/live", f"127.0.0.1:{srv.port}", origin.format(port=srv.port))
+    assert " 101 " not in status, status
 
 
 def test_websockets_accept_the_servers_own_origin(scene_server) -> None:

@@ -16,6 +16,7 @@ from typing import Any
 import anyio
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from . import dashboard
 from .deps import RunLimiter
@@ -140,6 +141,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["content-type", "authorization"],
         )
     app.add_middleware(TotalErrors)
+    # a Host the server does not know is refused before anything else (DNS rebinding)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     return app
 

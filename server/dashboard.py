@@ -38,11 +38,12 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote, urlsplit
+from urllib.parse import quote
 
 from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
+from .deps import origin_allowed
 from .scene import RUN_NOT_CACHED, RunCache, RunNotCached
 from .settings import Settings
 
@@ -69,20 +70,6 @@ def viser_subprotocol() -> str:
 def session_id(value: str | None) -> str | None:
     """A well-formed session id, or None (ids are random, URL-safe, 8..64 characters)."""
     return value if value and _SID.match(value) else None
-
-
-def origin_allowed(origin: str | None, host: str | None, settings: Settings) -> bool:
-    """A websocket's Origin must be the server's own host or one of ``settings.allowed_origins``.
-
-    A missing Origin (a non-browser client) is allowed: the check protects browsers from other
-    sites' pages, which always send one.
-    """
-    if origin is None:
-        return True
-    if origin in settings.allowed_origins:
-        return True
-    parts = urlsplit(origin)
-    return host is not None and parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
 
 
 def _asset_path(path: str) -> Path:

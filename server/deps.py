@@ -8,11 +8,46 @@ from collections import Counter
 from collections.abc import Iterator
 from contextlib import AbstractContextManager, contextmanager
 from typing import Annotated
+from urllib.parse import urlsplit
 
 from fastapi import Depends, HTTPException, Request
 
 from .settings import Settings
 from .validation import Overloaded
+
+
+def host_allowed(hostname: str, settings: Settings) -> bool:
+    """``hostname`` (no port) is one of ``settings.allowed_hosts`` ('*.x' matches subdomains of x)."""
+    hostname = hostname.lower()
+    for pattern in settings.allowed_hosts:
+        pattern = pattern.lower()
+        if pattern == "*" or hostname == pattern:
+            return True
+        if pattern.startswith("*.") and hostname.endswith(pattern[1:]):
+            return True
+    return False
+
+
+def origin_allowed(origin: str | None, host: str | None, settings: Settings) -> bool:
+    """The one Origin check of every websocket (live session, scene channel, viser relay).
+
+    No Origin (not a browser) is allowed: the check protects browsers from other sites' pages,
+    which always send one. Otherwise the Origin must be listed (``allowed_origins`` or
+    ``cors_origins``), or be http(s) on the request's own Host with a host name the server
+    allows (``allowed_hosts``), so a rebound name (evil.example pointing at 127.0.0.1) is refused
+    even when its Origin equals its Host.
+    """
+    if origin is None:
+        return True
+    if origin in settings.allowed_origins or origin in settings.cors_origins:
+        return True
+    parts = urlsplit(origin)
+    return (
+        host is not None
+        and parts.scheme in ("http", "https")
+        and parts.netloc.lower() == host.lower()
+        and host_allowed(parts.hostname or "", settings)
+    )
 
 
 def get_settings(request: Request) -> Settings:

@@ -319,17 +319,6 @@ class LiveSession:
         return replies, self.state()
 
 
-def origin_allowed(ws: WebSocket, settings: Settings) -> bool:
-    """No Origin (not a browser), the server's own host, or one of the allowed origins."""
-    origin = ws.headers.get("origin")
-    if not origin:
-        return True
-    if origin in settings.allowed_origins or origin in settings.cors_origins:
-        return True
-    host = ws.headers.get("host", "")
-    return origin.split("://", 1)[-1].rstrip("/") == host
-
-
 def _error(loc: list[Any], msg: str, input: Any = None, type: str = "value_error") -> dict[str, Any]:
     """The ``error`` message of one item."""
     return {"type": "error", "detail": [error_item(loc, msg, input, type)]}

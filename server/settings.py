@@ -37,6 +37,12 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(
         default_factory=list, description="Origins allowed by CORS (none: CORS off)."
     )
+    allowed_hosts: list[str] = Field(
+        default_factory=lambda: ["127.0.0.1", "localhost"],
+        description="Host header values the server answers (others get 400: DNS rebinding); "
+        "'*.example.org' matches subdomains, '*' any host. Add the name or address a LAN reaches "
+        "the server by (docs/reliability.md).",
+    )
     allowed_origins: list[str] = Field(
         default_factory=list,
         description="Extra Origins allowed on websockets (the server's own host is always allowed).",

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, WebSocket
 
-from ..live import origin_allowed, run_session
+from ..deps import origin_allowed
+from ..live import run_session
 from ..validation import Overloaded, error_item
 
 router = APIRouter(tags=["live"])
@@ -20,7 +21,7 @@ async def live(
     settings' rate; the client sends setpoint, current, mode, params, speed, pause, resume, reset."""
     app = ws.app
     settings = app.state.settings
-    if not origin_allowed(ws, settings):
+    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
         await ws.close(code=1008, reason="origin not allowed")
         return
     limit = app.state.limiter.live
