@@ -61,3 +61,32 @@ def test_deeply_nested_stream_request_is_a_422(live_server):
         assert 400 <= r.status_code < 500
         _shape(r)
         assert c.get("/api/health").status_code == 200
+
+
+HOSTILE_FRAMES = [
+    "[" * 3000 + "]" * 3000,  # nested deeper than the JSON reader recurses, under the size limit
+    json.dumps({"type": "setpoint", "value": "3**3**15 deg"}),  # an exponent tower
+    json.dumps({"type": "setpoint", "value": int("9" * 400)}),  # hundreds of digits
+    json.dumps({"type": "params", "params": {"d1": "1" * 400}}),
+    '{"type": "params", "params": ' + '{"a":' * 2000 + "1" + "}" * 2000 + "}",
+    json.dumps({"type": "setpoint", "value": "70 deg\ud800"}),
+]
+
+
+def test_the_live_session_answers_every_bad_frame_and_goes_on(live_server):
+    from websockets.sync.client import connect
+
+    with connect(live_server.url.replace("http", "ws") + "/api/live", open_timeout=30) as ws:
+        assert json.loads(ws.recv(timeout=30))["type"] == "state"
+        for frame in HOSTILE_FRAMES:
+            ws.send(frame)
+            for _ in range(200):  # states stream meanwhile; the typed error comes among them
+                msg = json.loads(ws.recv(timeout=10))
+                if msg["type"] == "error":
+                    break
+            else:
+                pytest.fail(f"no error for {frame[:40]!r}")
+            assert msg["detail"][0]["msg"]
+        ws.send(json.dumps({"type": "setpoint", "value": "70 deg"}))
+        kinds = {json.loads(ws.recv(timeout=10))["type"] for _ in range(5)}
+        assert "ack" in kinds or "state" in kinds  # the session goes on

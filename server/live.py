@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import math
 import time
 from collections import deque
@@ -64,6 +65,7 @@ from .dashboard import scene_feed
 from .settings import Settings
 from .validation import error_item, items_of
 
+log = logging.getLogger("apu_servo")
 DEG = math.pi / 180.0
 
 
@@ -311,6 +313,9 @@ class LiveSession:
                     replies.append(ack)
             except LiveError as exc:
                 replies.append({"type": "error", "detail": exc.items})
+            except Exception as exc:  # never drop the session over one message: say what failed
+                log.warning("live: a message failed: %s: %s", type(exc).__name__, exc)
+                replies.append(_error(["message"], f"cannot apply: {type(exc).__name__}: {exc}"[:300], None))
         try:
             self.advance(dt_wall * self.speed)
         except ModelError as exc:
@@ -322,6 +327,16 @@ class LiveSession:
 def _error(loc: list[Any], msg: str, input: Any = None, type: str = "value_error") -> dict[str, Any]:
     """The ``error`` message of one item."""
     return {"type": "error", "detail": [error_item(loc, msg, input, type)]}
+
+
+def _decode(text: str) -> tuple[Any, dict[str, Any] | None]:
+    """A frame's JSON, or the typed error that says why it cannot be read (never an exception)."""
+    try:
+        return json.loads(text), None
+    except ValueError as exc:
+        return None, _error(["message"], f"not JSON: {exc}", text[:200], "json_invalid")
+    except RecursionError:
+        return None, _error(["message"], "nested too deeply to be read", text[:200], "json_invalid")
 
 
 def _frame_error(text: str | None, count: int, settings: Settings) -> dict[str, Any] | None:
@@ -387,10 +402,11 @@ async def run_session(ws: WebSocket, settings: Settings, preset: str, speed: flo
                 await send(problem)
                 continue
             assert text is not None
-            try:
-                inbox.append(json.loads(text))
-            except ValueError as exc:
-                await send(_error(["message"], f"not JSON: {exc}", text[:200], "json_invalid"))
+            msg, problem = _decode(text)
+            if problem is not None:
+                await send(problem)
+            else:
+                inbox.append(msg)
 
     async def ticker() -> None:
         last = time.monotonic()
