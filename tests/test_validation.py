@@ -61,12 +61,20 @@ def test_breakaway_26_kpa_gauge():
 def test_top_of_travel_is_pressure_sensitive():
     """Hot test: ~35 deg of travel while p2 went from 63 to 61 kPa gauge near the top.
 
-    The model's holding pressure stays within 61..64.1 kPa gauge over about 26 deg (57..82 deg);
-    the paper's 35 deg also holds friction hysteresis and a transient (see docs/validation.md)."""
-    th = np.radians(np.linspace(45, 90, 451))
+    The model's holding pressure lies within 61..63 kPa gauge on two pieces, one per branch of the
+    curve (56.5..60.8 deg rising, 76.3..82.4 deg falling, about 10 deg together) and is below
+    61 kPa gauge above 82.4 deg; the report compares that with the paper's 35 deg."""
+    th = np.radians(np.linspace(0, 90, 90001))
     ph = (holding_pressure(th, P) - P.p0) / 1e3
-    band = th[(ph >= 61.0) & (ph <= 64.5)]
-    assert math.degrees(band.max() - band.min()) > 20
+    k = int(np.argmax(ph))
+    spans = []
+    for sl in (slice(0, k + 1), slice(k, None)):
+        band = np.degrees(th[sl][(ph[sl] >= 61.0) & (ph[sl] <= 63.0)])
+        spans.append((band.min(), band.max()))
+    (a0, a1), (b0, b1) = spans
+    assert a0 == pytest.approx(56.5, abs=0.2) and a1 == pytest.approx(60.8, abs=0.2)
+    assert b0 == pytest.approx(76.3, abs=0.2) and b1 == pytest.approx(82.4, abs=0.1)
+    assert np.all(ph[th > np.radians(82.5)] < 61.0)
 
 
 def test_holding_pressure_peak_and_80_deg():

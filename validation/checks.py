@@ -12,11 +12,31 @@ import numpy as np
 from model import ServoParams
 from model.aero import load_force
 from model.sweeps import PAPER_STUDIES
+from model.torque_motor import gap
 
-from .facts import kpa_g, monotone, theta_span, ts
+from .facts import band_branches, kpa_g, monotone, ts
 from .figures import Baseline, ClosedLoop, Sweeps
-from .paper import DEG, PAPER, REFERENCE, T_ALT_LONG, T_BASE, Check, fmt, verdict
-from .studies import Study
+from .paper import (
+    ABSTRACT_T2_QUOTE,
+    ABSTRACT_T2_S,
+    D1_PCT,
+    D1_REF,
+    DEG,
+    PAPER,
+    REFERENCE,
+    RULE_REL,
+    T2_DELTA,
+    T2_REF,
+    T_ALT_LONG,
+    T_BASE,
+    V_25_S,
+    Check,
+    Quoted,
+    fmt,
+    v_readings,
+    verdict,
+)
+from .studies import Case, Study
 
 LAW_TOL = 0.02  # the sweeps' scaling laws hold to 2 %
 
@@ -57,25 +77,40 @@ def breakaway(base: ServoParams, bl: Baseline) -> Check:
     )
 
 
+def _branches_text(br: dict[str, tuple[float, float] | None]) -> tuple[str, float]:
+    parts, total = [], 0.0
+    for name in ("rising", "falling"):
+        iv = br[name]
+        if iv is None:
+            parts.append(f"{name} branch: never in the band")
+        else:
+            parts.append(f"{name} branch {iv[0]:.1f} .. {iv[1]:.1f} deg ({iv[1] - iv[0]:.1f} deg)")
+            total += iv[1] - iv[0]
+    return "; ".join(parts), total
+
+
 def top_of_travel(base: ServoParams, alt: ServoParams, lf: dict[str, float]) -> list[Check]:
-    top_a, top_b, top_span = theta_span(base, PAPER["top_lo_kpa"], PAPER["top_hi_kpa"])
-    _, _, alt_span = theta_span(alt, PAPER["top_lo_kpa"], PAPER["top_hi_kpa"])
+    """The hot test: the openings whose holding pressure lies within 61..63 kPa gauge, per branch."""
+    lo, hi = PAPER["top_lo_kpa"], PAPER["top_hi_kpa"]
+    text, total = _branches_text(band_branches(base, lo, hi))
+    alt_text, alt_total = _branches_text(band_branches(alt, lo, hi))
+    travel = PAPER["top_travel_deg"]
     return [
         Check(
             "holding pressure near the top of travel (80 deg)",
-            f"{PAPER['top_lo_kpa']:g}-{PAPER['top_hi_kpa']:g} kPa gauge",
+            f"{lo:g}-{hi:g} kPa gauge",
             f"{lf['ph80']:.2f} kPa gauge (peak {lf['ph_peak']:.2f} at {lf['ph_peak_deg']:.1f} deg, "
             f"{lf['ph90']:.2f} at 90 deg)",
             "inside the band",
-            verdict(PAPER["top_lo_kpa"] <= lf["ph80"] <= PAPER["top_hi_kpa"]),
+            verdict(lo <= lf["ph80"] <= hi),
         ),
         Check(
-            f"travel with p2 at or above {PAPER['top_lo_kpa']:g} kPa gauge (no friction)",
-            f"~{PAPER['top_travel_deg']:g} deg for ~2 kPa",
-            f"{top_span:.1f} deg ({top_a:.1f} .. {top_b:.1f} deg); b0 = {alt.b0 / DEG:.0f} deg: "
-            f"{alt_span:.1f} deg",
-            f"+- {PAPER['top_travel_tol_deg']:g} deg",
-            verdict(abs(top_span - PAPER["top_travel_deg"]) <= PAPER["top_travel_tol_deg"]),
+            f"hot test: openings whose holding pressure lies within {lo:g}..{hi:g} kPa gauge (no friction)",
+            f"about {travel:g} deg while p2 went from {hi:g} to {lo:g} kPa gauge",
+            f"{text}; together {total:.1f} deg. b0 = {alt.b0 / DEG:.0f} deg: {alt_text}; together "
+            f"{alt_total:.1f} deg",
+            f"+- {RULE_REL * 100:g} % (the one rule)",
+            verdict(abs(total - travel) <= RULE_REL * travel),
         ),
     ]
 
@@ -203,7 +238,7 @@ def _d1_sweep(d1: Study) -> Check:
         "d1 sweep (n held): a larger d1 is faster",
         "faster as d1 grows",
         ", ".join(
-            f"{c.value * 1e3:g} mm: " + (fmt(ts(c.result), 3, "s") if c.result else "cannot hold 80 deg")
+            f"{c.value * 1e3:g} mm: " + (fmt(ts(c.result), 3, "s") if c.result else "cannot run")
             for c in d1.cases
         )
         + "; t / t(1 mm) / (1 mm / d1)^2 = "
@@ -296,6 +331,7 @@ def paper_checks(
         *n_family(base, nff),
         *sweeps(sw),
         end_of_step(alt, bl),
+        *held_load_rows(bl),
         NOT_CHECKED,
     ]
 
@@ -313,4 +349,153 @@ def reference_rows(bl: Baseline, tau_eq8: float | None, cl: ClosedLoop) -> list[
             fmt(cl.runs[0][1].metrics["theta"].settling_time_2pct, 3, "s"),
         ],
         ["feed-forward current holding 80 deg", "~18 mA", f"{i_ff:.2f} mA"],
+    ]
+
+
+# ---- Section 4.2 and the abstract: every published number beside the model's, one rule ----
+def _case(st: Study, value: float) -> Case:
+    return next(c for c in st.cases if math.isclose(c.value, value, rel_tol=1e-9))
+
+
+def _why(c: Case) -> str:
+    return (c.error or "no result") if c.result is None else "not settled within the run"
+
+
+def _vent_flag(c: Case) -> str:
+    """Flags a case whose gap exceeds d2/4, where the printed curtain formula pi d2 x1 describes a
+    vent larger than the nozzle's bore."""
+    q = c.params
+    i_end = float(c.result["current"][-1]) if c.result is not None else 0.0
+    x1 = float(gap(i_end, q))
+    at = f"at {i_end * 1e3:.2f} mA" if c.result is not None else "at 0 mA"
+    return f"gap {at} {x1 * 1e3:.4f} mm > d2/4 = {q.d2 / 4 * 1e3:.4f} mm" if x1 > q.d2 / 4 else ""
+
+
+def d1_rows(d1: Study) -> list[Quoted]:
+    """The percentage change of the response time against the 1 mm case (n held)."""
+    t_ref = ts(_case(d1, D1_REF).result)
+    rows = []
+    for v, pct in sorted(D1_PCT.items(), reverse=True):
+        c = _case(d1, v)
+        t = ts(c.result)
+        model = None if t is None or t_ref is None else (t / t_ref - 1) * 100
+        notes = [n for n in (fmt(t, 3, "s") if t is not None else "", _vent_flag(c)) if n]
+        rows.append(
+            Quoted(
+                f"d1 = {v * 1e3:g} mm (n held at 0.94), change against 1 mm",
+                f"{pct:+g} % (implies {PAPER['response_time'] * (1 + pct / 100):.3f} s)",
+                pct,
+                model,
+                "pct",
+                "; ".join(notes),
+                "" if model is not None else _why(c),
+            )
+        )
+    return rows
+
+
+def V_rows(V: Study) -> list[Quoted]:
+    """The 25 mL time, and the "increased by" times under the reading the model is compared with
+    (an increase over the 25 mL time: the only reading that keeps t ~ V, see the page)."""
+    t25 = ts(_case(V, 25e-6).result)
+    rows = [
+        Quoted("V = 25 mL", f'"0.632 s becomes {V_25_S} s"', V_25_S, t25, "time", note=_why(_case(V, 25e-6)))
+    ]
+    for r in v_readings():
+        c = _case(V, r["V"])
+        rows.append(
+            Quoted(
+                f"V = {r['V'] * 1e6:g} mL",
+                f'"increased by {r["inc"]:g} s": {r["over_25"]:.3f} s (over the 25 mL time)',
+                r["over_25"],
+                ts(c.result),
+                "time",
+                note=_why(c),
+            )
+        )
+    return rows
+
+
+def T2_rows(T2: Study) -> list[Quoted]:
+    """The change of the response time against 180 degC, and the abstract's 30 -> 230 degC span."""
+    t_ref = ts(_case(T2, T2_REF).result)
+
+    def delta(a: float | None, b: float | None) -> float | None:
+        return None if a is None or b is None else a - b
+
+    rows = []
+    for T, d in sorted(T2_DELTA.items(), reverse=True):
+        t = ts(_case(T2, T).result)
+        rows.append(
+            Quoted(
+                f"T2 = {T - 273.15:g} degC, change against 180 degC",
+                f"{d:+g} s",
+                d,
+                delta(t, t_ref),
+                "delta",
+                fmt(t, 3, "s") if t is not None else "",
+                _why(_case(T2, T)),
+            )
+        )
+    t30, t230 = ts(_case(T2, 303.15).result), ts(_case(T2, 503.15).result)
+    rows.append(
+        Quoted(
+            "abstract: 30 -> 230 degC",
+            f'"{ABSTRACT_T2_QUOTE}"',
+            ABSTRACT_T2_S,
+            delta(t30, t230),
+            "delta",
+            f"{fmt(t30, 3, 's')} - {fmt(t230, 3, 's')}",
+            "a case did not run",
+        )
+    )
+    return rows
+
+
+def published_rows(bl: Baseline, sw: Sweeps) -> list[Quoted]:
+    """Every published number of Section 4.2 and the abstract, in the paper's order."""
+    base_row = Quoted(
+        "baseline: d1 = 1 mm, V = 50 mL, T2 = 180 degC",
+        f"{PAPER['response_time']} s",
+        PAPER["response_time"],
+        ts(bl.run),
+        "time",
+        note="not settled",
+    )
+    return [base_row, *d1_rows(sw.d1), *V_rows(sw.V), *T2_rows(sw.T2)]
+
+
+def held_load_rows(bl: Baseline) -> list[Check]:
+    """The paper's dynamic study with the load held at F(80 deg) (``load_model = held_at_target``),
+    when the model has that option."""
+    if bl.held is None:
+        return [
+            Check(
+                "open-loop step with the load held at F(80 deg) = 35.2 N",
+                "0.632 s; 80 deg",
+                "needs the model option load_model = held_at_target (not in this model version)",
+                "-",
+                "not run",
+            )
+        ]
+    r = bl.held
+    th = float(r["theta"][-1]) / DEG
+    t_held = ts(r)
+    ok = t_held is not None and abs(t_held - PAPER["response_time"]) <= RULE_REL * PAPER["response_time"]
+    return [
+        Check(
+            "open-loop step, load held at F(80 deg) (load_model = held_at_target): response time",
+            f"{PAPER['response_time']} s",
+            fmt(t_held, 3, "s") + f" (angle-dependent load: {fmt(ts(bl.run), 3, 's')})",
+            f"+- {RULE_REL * 100:g} %",
+            verdict(ok),
+        ),
+        Check(
+            "open-loop step, load held at F(80 deg): opening at the end",
+            f"{PAPER['target_deg']:g} deg",
+            f"{th:.1f} deg at {r.t[-1]:g} s "
+            f"(angle-dependent load: {float(bl.run['theta'][-1]) / DEG:.1f} deg)",
+            "+- 2 deg",
+            verdict(abs(th - PAPER["target_deg"]) <= 2.0),
+        ),
     ]

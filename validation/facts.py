@@ -3,7 +3,6 @@ measures over a study's results. No plotting and no text here."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -53,17 +52,21 @@ def monotone(xs: Sequence[float | None], decreasing: bool) -> bool | None:
     return bool(np.all(d < 0) if decreasing else np.all(d > 0))
 
 
-def theta_span(p: ServoParams, lo_kpa: float, hi_kpa: float) -> tuple[float, float, float]:
-    """The openings (deg) whose holding pressure lies within lo..hi kPa gauge or above lo
-    (the band the hot test crossed): first entry on the rising branch, and the end of travel."""
-    th = np.linspace(0.0, p.theta_max, 9001)
+def band_branches(
+    p: ServoParams, lo_kpa: float, hi_kpa: float, n: int = 90001
+) -> dict[str, tuple[float, float] | None]:
+    """The openings (deg) over which the holding pressure lies within lo..hi kPa gauge, per branch
+    of the curve: ``rising`` (up to its peak) and ``falling`` (beyond it); None where the branch
+    never enters the band. Each branch is monotonic, so the band is one interval on it."""
+    th = np.linspace(0.0, p.theta_max, n)
     ph = kpa_g(holding_pressure(th, p), p)
-    inside = ph >= lo_kpa
-    if not inside.any():
-        return math.nan, math.nan, 0.0
-    a = float(th[np.argmax(inside)]) / DEG
-    b = float(th[-1]) / DEG
-    return a, b, b - a
+    k = int(np.argmax(ph))
+    out: dict[str, tuple[float, float] | None] = {}
+    for name, sl in (("rising", slice(0, k + 1)), ("falling", slice(k, None))):
+        t, q = th[sl] / DEG, ph[sl]
+        m = (q >= lo_kpa) & (q <= hi_kpa)
+        out[name] = (float(t[m].min()), float(t[m].max())) if m.any() else None
+    return out
 
 
 def linkage_facts(p: ServoParams) -> dict[str, float]:

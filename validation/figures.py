@@ -12,7 +12,8 @@ import numpy as np
 from model import Scenario, ServoParams, SimResult
 from model.actuator import static_opening
 from model.flow import static_pressure
-from model.static import N_FAMILY, actuator_curve, flapper_curve, n_family, torque_motor_curve
+from model.static import N_FAMILY, actuator_curve, flapper_curve, torque_motor_curve
+from model.static import n_family as n_family_curves
 from model.sweeps import PAPER_STUDIES, apply_case
 from model.torque_motor import gap
 
@@ -22,8 +23,8 @@ from .plots import save, sweep_figure, time_panels
 from .studies import Study, run, sweep_study
 
 
-# ---------------- static: Figs. 7-10, 12 ----------------
-def fig07_torque_motor(plt: Any, base: ServoParams, fig_dir: Path) -> str:
+# ---------------- static: Figs. 7-10 and the n-family ----------------
+def fig08_torque_motor(plt: Any, base: ServoParams, fig_dir: Path) -> str:
     tm = torque_motor_curve(base)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     i_ma = tm.columns["current"] * 1e3
@@ -35,11 +36,11 @@ def fig07_torque_motor(plt: Any, base: ServoParams, fig_dir: Path) -> str:
     ax[1].set_xlabel("current i (mA)")
     ax[1].set_ylabel("gap x1 (mm)")
     ax[1].legend()
-    fig.suptitle("Fig. 7: torque motor characteristic")
-    return save(fig, fig_dir / "fig07_torque_motor.png")
+    fig.suptitle("Fig. 8: torque motor characteristic")
+    return save(fig, fig_dir / "fig08_torque_motor.png")
 
 
-def fig08_flapper(plt: Any, base: ServoParams, fig_dir: Path) -> str:
+def fig09_flapper(plt: Any, base: ServoParams, fig_dir: Path) -> str:
     fl = flapper_curve(base, n=201)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     ax[0].plot(fl.columns["gap"] * 1e3, kpa_g(fl.columns["p2_of_gap"], base), label=f"n = {base.n:.2f}")
@@ -51,11 +52,11 @@ def fig08_flapper(plt: Any, base: ServoParams, fig_dir: Path) -> str:
     ax[1].set_xlabel("current i (mA)")
     ax[1].set_ylabel("static p2 (kPa gauge)")
     ax[1].legend()
-    fig.suptitle("Fig. 8: flapper valve, static chamber pressure (Q1 = Q2)")
-    return save(fig, fig_dir / "fig08_flapper.png")
+    fig.suptitle("Fig. 9: flapper valve, static chamber pressure (Q1 = Q2)")
+    return save(fig, fig_dir / "fig09_flapper.png")
 
 
-def fig09_actuator(plt: Any, base: ServoParams, alt: ServoParams, fig_dir: Path) -> str:
+def fig10_actuator(plt: Any, base: ServoParams, alt: ServoParams, fig_dir: Path) -> str:
     ac = actuator_curve(base, n=361)
     ac_alt = actuator_curve(alt, n=361)
     th_deg = ac.columns["theta"] / DEG
@@ -79,11 +80,11 @@ def fig09_actuator(plt: Any, base: ServoParams, alt: ServoParams, fig_dir: Path)
     ax[1].set_ylabel("holding pressure p2 (kPa gauge)")
     ax[1].set_title("pressure that holds the plate (no friction)")
     ax[1].legend(loc="lower right")
-    fig.suptitle("Fig. 9: actuator static characteristic")
-    return save(fig, fig_dir / "fig09_actuator.png")
+    fig.suptitle("Fig. 10: actuator static characteristic")
+    return save(fig, fig_dir / "fig10_actuator.png")
 
 
-def fig10_load(plt: Any, base: ServoParams, alt: ServoParams, fig_dir: Path) -> str:
+def fig07_load(plt: Any, base: ServoParams, alt: ServoParams, fig_dir: Path) -> str:
     ac = actuator_curve(base, n=361)
     ac_alt = actuator_curve(alt, n=361)
     th_deg = ac.columns["theta"] / DEG
@@ -104,12 +105,12 @@ def fig10_load(plt: Any, base: ServoParams, alt: ServoParams, fig_dir: Path) -> 
     ax[1].set_xlabel("opening theta (deg)")
     ax[1].set_ylabel("aerodynamic torque M = F dy/dtheta (N m)")
     ax[1].legend()
-    fig.suptitle("Fig. 10: aerodynamic load")
-    return save(fig, fig_dir / "fig10_load.png")
+    fig.suptitle("Fig. 7: aerodynamic load")
+    return save(fig, fig_dir / "fig07_load.png")
 
 
-def fig12_n_family(plt: Any, base: ServoParams, fig_dir: Path) -> str:
-    nf = n_family(base, n=201)
+def n_family(plt: Any, base: ServoParams, fig_dir: Path) -> str:
+    nf = n_family_curves(base, n=201)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     i_grid = np.linspace(0.0, base.i_max, 201)
     for j, nn in enumerate(N_FAMILY):
@@ -127,11 +128,11 @@ def fig12_n_family(plt: Any, base: ServoParams, fig_dir: Path) -> str:
     ax[1].set_xlabel("current i (mA)")
     ax[0].legend(fontsize=7)
     ax[1].set_title("dotted: breakaway; dashed: peak holding pressure", fontsize=8)
-    fig.suptitle("Fig. 12: flapper valve for several throttling ratios n (d1 fixed, d2 scaled)")
-    return save(fig, fig_dir / "fig12_n_family.png")
+    fig.suptitle("Flapper valve for several throttling ratios n (d1 fixed, d2 scaled)")
+    return save(fig, fig_dir / "n_family.png")
 
 
-# ---------------- dynamic: Figs. 13-24 ----------------
+# ---------------- dynamic: the baseline, Figs. 13-24 ----------------
 def open_loop_step(t_end: float = T_BASE) -> Scenario:
     """The paper's dynamic study: the feed-forward step to 80 deg from an unpressurised start."""
     return Scenario(kind="feedforward_step", target=80 * DEG, t_end=t_end)
@@ -139,36 +140,49 @@ def open_loop_step(t_end: float = T_BASE) -> Scenario:
 
 @dataclass
 class Baseline:
-    """The open-loop step with the paper preset and with the alternative linkage (also long)."""
+    """The open-loop step with the paper preset and with the alternative linkage (also long); with
+    the load held at F(80 deg) when the model has ``load_model`` (None otherwise)."""
 
     run: SimResult
     alt_run: SimResult
     alt_long: SimResult
+    held: SimResult | None = None
 
 
-def fig13_16_baseline(
-    plt: Any, base: ServoParams, alt: ServoParams, npt: int, fig_dir: Path
-) -> tuple[str, Baseline]:
+def has_held_load() -> bool:
+    """Whether the model has the option ``load_model`` (``held_at_target``: the load held at
+    F(theta_target), one reading of the paper's "compensated in advance")."""
+    return "load_model" in ServoParams.model_fields
+
+
+def baseline(plt: Any, base: ServoParams, alt: ServoParams, npt: int, fig_dir: Path) -> tuple[str, Baseline]:
     sc_ff = open_loop_step()
     base_run = run(base, sc_ff, npt)
     alt_run = run(alt, sc_ff, npt)
+    held = None
+    if has_held_load():
+        held_p = ServoParams.with_values(base, load_model="held_at_target")
+        held = run(held_p, sc_ff.model_copy(update={"t_end": T_SWEEP}), npt)
+    curves: list[tuple[str, SimResult, dict[str, Any]]] = [
+        (
+            f"paper preset (b0 = {base.b0 / DEG:.0f} deg, g0 = {base.g0 / DEG:.2f} deg)",
+            base_run,
+            {"lw": 1.6},
+        ),
+        (f"b0 = {alt.b0 / DEG:.0f} deg, g0 = {alt.g0 / DEG:.1f} deg", alt_run, {"lw": 1.2, "ls": "--"}),
+    ]
+    if held is not None:
+        curves.append(("paper preset, load held at F(80 deg)", held, {"lw": 1.2, "ls": ":"}))
     fig = time_panels(
         plt,
-        [
-            (
-                f"paper preset (b0 = {base.b0 / DEG:.0f} deg, g0 = {base.g0 / DEG:.2f} deg)",
-                base_run,
-                {"lw": 1.6},
-            ),
-            (f"b0 = {alt.b0 / DEG:.0f} deg, g0 = {alt.g0 / DEG:.1f} deg", alt_run, {"lw": 1.2, "ls": "--"}),
-        ],
-        "Figs. 13-16: feed-forward step to 80 deg, open loop (the paper's dynamic study)",
+        curves,
+        "Baseline: feed-forward step to 80 deg, open loop (the paper's dynamic study)",
         T_BASE,
         hlines={"theta": 80.0},
     )
-    name = save(fig, fig_dir / "fig13_16_baseline.png", layout=False)
+    name = save(fig, fig_dir / "baseline.png", layout=False)
     alt_long = run(alt, sc_ff.model_copy(update={"t_end": T_ALT_LONG}), npt)
-    return name, Baseline(base_run, alt_run, alt_long)
+    return name, Baseline(base_run, alt_run, alt_long, held)
 
 
 @dataclass
@@ -187,10 +201,10 @@ def _study(base: ServoParams, name: str, label: Any, npt: int, workers: int) -> 
     )
 
 
-def fig17_24_sweeps(
+def fig13_24_sweeps(
     plt: Any, base: ServoParams, npt: int, workers: int, fig_dir: Path
 ) -> tuple[dict[str, str], Sweeps]:
-    """Figs. 17-20 (d1 with n held), 21-22 (V) and 23-24 (T2): one figure per study."""
+    """Figs. 13-16 (d1 with n held), 17-20 (V) and 21-24 (T2): one figure per study."""
     d1 = _study(base, "d1", lambda v: f"d1 = {v * 1e3:g} mm", npt, workers)
     V = _study(base, "V", lambda v: f"V = {v * 1e6:g} mL", npt, workers)
     T2 = _study(base, "T2", lambda v: f"T2 = {v - 273.15:g} degC", npt, workers)
@@ -200,17 +214,18 @@ def fig17_24_sweeps(
             # the plot shows what the valve does at its lowest pressure (0 mA): it cannot hold 80 deg
             c.substitute = run(c.params, Scenario(kind="current_step", current=0.0, t_end=T_SWEEP), npt)
             c.substitute_label = c.label + " (80 deg unreachable: 0 mA shown)"
+    t_d1 = max(float(c.result.t[-1]) if c.result is not None else T_SWEEP for c in d1.cases)
     figs = {
         "d1": sweep_figure(
             plt,
             d1,
-            "Figs. 17-20: orifice d1 with n held at 0.94 (d2 scaled)",
-            T_SWEEP,
-            fig_dir / "fig17_20_d1.png",
+            "Figs. 13-16: orifice d1 with n held at 0.94 (d2 scaled)",
+            t_d1,
+            fig_dir / "fig13_16_d1.png",
         ),
-        "V": sweep_figure(plt, V, "Figs. 21-22: chamber volume V", 3.0, fig_dir / "fig21_22_V.png"),
+        "V": sweep_figure(plt, V, "Figs. 17-20: chamber volume V", 3.0, fig_dir / "fig17_20_V.png"),
         "T2": sweep_figure(
-            plt, T2, "Figs. 23-24: gas temperature T2 (T0 follows)", 3.0, fig_dir / "fig23_24_T2.png"
+            plt, T2, "Figs. 21-24: gas temperature T2 (T0 follows)", 3.0, fig_dir / "fig21_24_T2.png"
         ),
     }
     return figs, Sweeps(d1, V, T2)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .paper import Check
+from .paper import Check, Quoted
 
 
 def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -31,6 +31,14 @@ def checks_table(checks: Sequence[Check]) -> str:
     return md_table(["figure", "paper", "model", "tolerance", "verdict"], [c.cells() for c in checks])
 
 
+def quoted_table(rows: Sequence[Quoted]) -> str:
+    """Section 4.2's numbers: published value | model | difference | the rule's band | verdict."""
+    return md_table(
+        ["case", "published value", "model", "difference", "band (the one rule)", "verdict"],
+        [r.cells() for r in rows],
+    )
+
+
 def render(values: Mapping[str, Any]) -> str:
     """The report's markdown: :data:`TEMPLATE` with ``values`` (every field must be there)."""
     return TEMPLATE.format_map(values)
@@ -47,6 +55,50 @@ and the dynamic study is the paper's: an open-loop step, at t = 0 from an unpres
 (p2 = p0, piston on its closed stop), to the feed-forward current that statically holds 80 deg
 ({i_ff:.2f} mA). The paper's "response time" is the 2 % settling time of p2 (MATLAB stepinfo's
 convention: bands are fractions of the change from the initial to the final value).
+
+## Section 4.2 and the abstract, number by number
+
+Every number the paper publishes for its dynamic study, verbatim, beside the model's. The rule,
+fixed in advance and the same for every row: {rule_text}. The model's
+response time is the 2 % settling time of p2 in every row; the d1 percentages and the T2 deltas
+are taken against the model's own 1 mm and 180 degC cases, as the paper takes them against its
+own. {extend_text}
+
+{published_table}
+
+**The d1 series is not consistent with the paper's own baseline.** With n held and the curtain
+uncapped every area of Eqs. 2-6 scales as d1^2, so the response time scales as (1 mm / d1)^2.
+The paper's percentages with its 0.632 s baseline imply these times (x = (1 mm / d1)^2):
+
+{d1_fit_table}
+
+Each of them lies on t = a (1 mm / d1)^2 with a between {d1_a_min:.4f} and {d1_a_max:.4f} s; the
+least-squares fit over the four is a = sum(x t) / sum(x^2) = {d1_a:.4f} s, with x = (1 mm / d1)^2.
+That is {d1_excess:.1f} % above the paper's own 1 mm time (0.632 s). A model that meets the
+baseline (the model: {t_base}) and obeys the law gives the law's percentages, (1 mm / d1)^2 - 1 =
+{d1_law_pcts}; one that met the paper's percentages would have a 1 mm time of about {d1_a:.3f} s.
+No single model meets both, and the model is not tuned per case: for every d1 the model's
+(1 + change) is its law's, about 0.632 / {d1_a:.3f} = {d1_inv_factor:.3f} times the paper's, which is
+the disagreement the rows above show.
+
+**The V sentence has more than one reading.** The paper: 25 mL "0.632 s becomes 0.316 s"; for
+75 / 100 / 125 mL the time "{V_QUOTE}". Read literally, the sentence gives:
+
+{v_table}
+
+Reading (a), an increase over the 0.632 s baseline, doubles the time at 75 mL and breaks t ~ V;
+reading (b), the time itself, gives 75 mL the 50 mL time. Reading (c), an increase over the
+25 mL time the same paragraph has just given, is the only one that keeps both the paper's own
+halving at 25 mL and t ~ V (in the fixed isothermal chamber dp2/dt = R T2 / V (Q1 - Q2), so the
+time is proportional to V exactly). The rows above compare under (c); under (a) or (b) every one
+of them disagrees by 0.316 s or more.
+
+**The T2 deltas.** The paper's deltas imply the times {t2_times}; between each and 180 degC they
+correspond to t ~ T2^-m with m = {t2_exponents}. The model's isothermal fixed chamber gives m = 0.5
+exactly (both flows scale as 1/sqrt(T), the chamber's R T2 / V as T2), so its deltas are smaller
+than the paper's at the cold end; the abstract's 0.2 s is the paper's 0.168 + 0.032 s.
+
+{held_text}
 
 ## Paper against model
 
@@ -68,7 +120,8 @@ matched to):
   an unstable pole ({pole_max:+.2f} 1/s). Holding 80 deg needs the closed loop (below).
   The paper's open-loop curves reach 80 deg because its load is "compensated in advance", which
   the model reads as the static feed-forward; nothing in a static feed-forward can stabilise a
-  point past the peak.
+  point past the peak under the angle-dependent load. The other reading, the load held at
+  F(80 deg), is discussed under Section 4.2 above.
 * **The torque peak.** With the paper preset's linkage (b0 = {lf[b0]:.0f} deg, g0 =
   {lf[g0]:.2f} deg) M = F dy/dtheta peaks at {lf[M_peak_deg]:.1f} deg, not the measured
   {PAPER[M_peak_deg]:g} deg. The paper gives neither b0 nor g0. b0 = {la[b0]:.0f} deg, g0 =
@@ -84,21 +137,24 @@ matched to):
   `--set b0=-26deg --set g0=30.2deg` away. The p2 response time is the same with both
   ({alt_ts} with the alternative): in the paper's fixed-volume chamber p2 does
   not feel the piston.
-* **d1 = 0.25 mm with n held cannot hold 80 deg.** Holding n = {base.n:.2f} puts d2 at
-  {d2_025_mm:.3f} mm. The curtain area pi d2 x1 is capped at the nozzle bore pi d2^2/4, which
-  is reached at x1 = d2/4 = {cap_mm:.4f} mm, below the gap at 0 mA ({gap0_mm:.4f} mm). The vent
-  is then at most {a_bore_mm2:.4f} mm^2 against an orifice of {a_orif_mm2:.4f} mm^2, so the
-  valve only gives {p025_lo:.1f} .. {p025_hi:.1f} kPa gauge over 0..100 mA, all above the peak
-  holding pressure ({lf[ph_peak]:.2f} kPa gauge): whatever the current, the plate runs to the
-  open stop. The figure shows the 0 mA run (dashed; it ends at {sub_final:.1f} deg). The
-  paper's n-held curves for 0.25 mm assume the uncapped curtain formula, which for d2 < 4 x1
-  describes a vent larger than the nozzle itself.
+{d1_025_text}
 * **The n-family's linearity.** The model's spread of p2 widens as n falls and its controllable
   range narrows as n grows, as the paper says; the non-linearity (largest deviation from the best
   straight line) is not monotonic in n: it is largest at the smallest n ({nl_small_n:.1f} %) but also
   large at the largest ({nl_large_n:.1f} %) and least near n = {nl_least_n:g}.
   The paper's "less linear" is read off its curves; with one measure of linearity the model agrees
   at the small-n end only.
+* **The hot test.** The paper saw the plate swing through about {PAPER[top_travel_deg]:g} deg
+  while p2 went from {PAPER[top_hi_kpa]:g} to {PAPER[top_lo_kpa]:g} kPa gauge. The model's
+  holding pressure (no friction) lies within {PAPER[top_lo_kpa]:g}..{PAPER[top_hi_kpa]:g} kPa
+  gauge over {hot_text}: {hot_total:.1f} deg in all, in two pieces on either side of the peak
+  ({lf[ph_peak]:.2f} kPa gauge at {lf[ph_peak_deg]:.1f} deg). Above {hot_top:.1f} deg it is below
+  {PAPER[top_lo_kpa]:g} kPa gauge ({lf[ph90]:.2f} at 90 deg). Quasi-statically a plate on the
+  stable, rising branch moves only the few degrees of that branch for 2 kPa; the falling branch is
+  unstable at a constant pressure. A travel of {PAPER[top_travel_deg]:g} deg within 2 kPa would
+  need a snap across the peak, which the model gives only once p2 passes {lf[ph_peak]:.2f} kPa
+  gauge (or within the friction band, +- {friction_band_kpa:.2f} kPa): the model does not
+  reproduce the paper's figure as a static span.
 * **The temperature "matters little".** From 30 to 230 degC the response time changes by a factor
   of {T_spread:.2f}, the smallest of the three studies (V: {V_spread:.2f}, d1: {d1_spread:.2f}),
   and exactly as the physics of the fixed chamber says: both flows scale as 1/sqrt(T), the
@@ -114,7 +170,13 @@ time scales exactly as V, as 1/d1^2 with n held (every area scales as d1^2 while
 not capped) and as 1/sqrt(T2); the "law ratio" columns of the table check the model against these
 laws (1 = exact).
 
-## Static characteristics (Figs. 7-10, 12)
+## Static characteristics (Figs. 7-10, and the n-family)
+
+![load](validation/{figs[load]})
+
+The linkage trade-off:
+
+{link_table}
 
 ![torque motor](validation/{figs[torque_motor]})
 
@@ -135,11 +197,7 @@ Left: the opening the plate reaches from the closed stop at a steady p2 (no fric
 the open stop once p2 exceeds the peak of the holding pressure. Right: the holding pressure
 p2 = (p0 A01 + ky (y + y0) + F) / A1 against the opening, with the hot test's band.
 
-![load](validation/{figs[load]})
-
-The linkage trade-off:
-
-{link_table}
+The n-family (the paper's static study of n; not one of the figures numbered above):
 
 ![n-family](validation/{figs[n_family]})
 
@@ -148,7 +206,7 @@ The linkage trade-off:
 "Controllable openings": from the opening at 0 mA (the least p2 the torque motor can give while
 supplied) to the peak of the holding pressure, the stable branch an open-loop current can hold.
 
-## Dynamic response (Figs. 13-24)
+## Dynamic response (the baseline, Figs. 13-24)
 
 ![baseline](validation/{figs[baseline]})
 
@@ -164,8 +222,8 @@ left to move the piston is small beside the friction (the friction band Fc / A1 
 {friction_band_kpa:.2f} kPa covers {alt_sf_lo:.1f} .. {alt_sf:.1f} deg), and the smooth
 friction law has no true stick: near v = 0 it acts as a {smooth_damper:.0f} N s/m damper.
 
-Sweeps ({T_SWEEP:g} s runs, so that the slowest case settles before the end; the V and T2 plots
-show the first 3 s):
+Sweeps ({T_SWEEP:g} s runs, longer where p2 is still moving at the end; the d1 plot shows the
+longest run, the V and T2 plots the first 3 s):
 
 ![d1 sweep](validation/{figs[d1]})
 

@@ -18,26 +18,40 @@ from model.linkage import dy_dtheta, y_of_theta
 from model.torque_motor import gap
 
 from . import checks
-from .facts import kpa_g, linkage_facts, n_family_facts, ratio, ts
+from .facts import band_branches, kpa_g, linkage_facts, n_family_facts, ratio, ts
 from .figures import (
     Baseline,
     ClosedLoop,
     Physical,
     Sweeps,
+    baseline,
     closed_loop,
-    fig07_torque_motor,
-    fig08_flapper,
-    fig09_actuator,
-    fig10_load,
-    fig12_n_family,
-    fig13_16_baseline,
-    fig17_24_sweeps,
+    fig07_load,
+    fig08_torque_motor,
+    fig09_flapper,
+    fig10_actuator,
+    fig13_24_sweeps,
+    n_family,
     physical_vs_paper,
 )
-from .paper import ALT_LINKAGE, DEG, PAPER, T_ALT_LONG, T_BASE, T_SWEEP, fmt
+from .paper import (
+    ALT_LINKAGE,
+    D1_REF,
+    DEG,
+    PAPER,
+    RULE_TEXT,
+    T_ALT_LONG,
+    T_BASE,
+    T_SWEEP,
+    V_QUOTE,
+    d1_implied,
+    fmt,
+    t2_implied,
+    v_readings,
+)
 from .plots import pyplot
-from .render import checks_table, md_table, render
-from .studies import Study
+from .render import checks_table, md_table, quoted_table, render
+from .studies import T_EXTEND_MAX, Study
 
 
 # ---------------- the values the prose quotes ----------------
@@ -100,20 +114,56 @@ def _baseline_values(
     }
 
 
-def _d1_025_values(d1: Study) -> dict[str, float]:
-    """Why d1 = 0.25 mm with n held cannot hold 80 deg: the capped curtain."""
-    c025 = d1.cases[0]
-    q025 = c025.params
-    sub = c025.substitute
+def _d1_025_values(d1: Study, ph_peak: float) -> dict[str, str]:
+    """d1 = 0.25 mm with n held: why it cannot run (the capped curtain), or that it runs."""
+    c = d1.cases[0]
+    q = c.params
+    gap0, cap = float(gap(0.0, q)) * 1e3, q.d2 / 4 * 1e3
+    if c.result is not None:
+        i_end = float(c.result["current"][-1])
+        x1 = float(gap(i_end, q)) * 1e3
+        text = (
+            f"* **d1 = 0.25 mm with n held runs** (d2 = {q.d2 * 1e3:.3f} mm): p2 settles in "
+            f"{fmt(ts(c.result), 3, 's')}. Its gap ({x1:.4f} mm at {i_end * 1e3:.2f} mA) "
+            + ("exceeds" if x1 > cap else "stays below")
+            + f" d2/4 = {cap:.4f} mm, where the printed curtain area pi d2 x1 equals the bore "
+            "pi d2^2/4; beyond it the formula describes a vent larger than the nozzle itself."
+        )
+        return {"d1_025_text": text}
+    sub = c.substitute
+    p_lo = float(kpa_g(static_pressure(gap(0.0, q), q), q))
+    p_hi = float(kpa_g(static_pressure(gap(q.i_max, q), q), q))
+    text = (
+        f"* **d1 = 0.25 mm with n held cannot run** (the model: {c.error}). Holding n = {q.n:.2f} puts "
+        f"d2 at {q.d2 * 1e3:.3f} mm. The curtain area pi d2 x1 is capped at the nozzle bore pi d2^2/4, "
+        f"reached at x1 = d2/4 = {cap:.4f} mm, below the gap at 0 mA ({gap0:.4f} mm). The vent is "
+        f"then at most {math.pi / 4 * q.d2**2 * 1e6:.4f} mm^2 against an orifice of "
+        f"{math.pi / 4 * q.d1**2 * 1e6:.4f} mm^2, so the valve only gives {p_lo:.1f} .. {p_hi:.1f} "
+        f"kPa gauge over 0..{q.i_max * 1e3:g} mA, all above the peak holding pressure "
+        f"({ph_peak:.2f} kPa gauge): whatever the current, the plate runs to the open stop. The "
+        "figure shows the 0 mA run (dashed"
+        + (f"; it ends at {float(sub['theta'][-1]) / DEG:.1f} deg" if sub is not None else "")
+        + "). The paper's n-held curves for 0.25 mm assume the uncapped curtain formula, which for "
+        "d2 < 4 x1 describes a vent larger than the nozzle itself; its row above fills in once the "
+        "model runs the printed formula."
+    )
+    return {"d1_025_text": text}
+
+
+def _hot_values(base: ServoParams) -> dict[str, Any]:
+    """The hot test: the openings within 61..63 kPa gauge, per branch of the holding pressure."""
+    br = band_branches(base, PAPER["top_lo_kpa"], PAPER["top_hi_kpa"])
+    parts = [
+        f"{iv[0]:.1f} .. {iv[1]:.1f} deg on the {name} branch ({iv[1] - iv[0]:.1f} deg)"
+        for name, iv in br.items()
+        if iv is not None
+    ]
+    th = np.linspace(0.0, base.theta_max, 90001)
+    above = th[kpa_g(holding_pressure(th, base), base) >= PAPER["top_lo_kpa"]]
     return {
-        "d2_025_mm": q025.d2 * 1e3,
-        "cap_mm": q025.d2 / 4 * 1e3,
-        "gap0_mm": float(gap(0.0, q025)) * 1e3,
-        "a_orif_mm2": math.pi / 4 * q025.d1**2 * 1e6,
-        "a_bore_mm2": math.pi / 4 * q025.d2**2 * 1e6,
-        "p025_lo": float(kpa_g(static_pressure(gap(0.0, q025), q025), q025)),
-        "p025_hi": float(kpa_g(static_pressure(gap(q025.i_max, q025), q025), q025)),
-        "sub_final": float(sub["theta"][-1]) / DEG if sub is not None else math.nan,
+        "hot_text": " and ".join(parts) or "no opening",
+        "hot_total": sum(iv[1] - iv[0] for iv in br.values() if iv is not None),
+        "hot_top": float(above.max()) / DEG if above.size else math.nan,
     }
 
 
@@ -180,7 +230,7 @@ def _linkage_table(lf: dict[str, float], la: dict[str, float]) -> str:
 def _sweep_row(label: str, c: Any) -> list[str]:
     r = c.result
     if r is None:
-        return [label, "-", "-", "-", "-", "-", "cannot hold 80 deg: " + (c.error or "")]
+        return [label, "-", "-", "-", "-", "-", "-", "cannot run: " + (c.error or "")]
     mp = r.metrics["p2"]
     return [
         label,
@@ -190,6 +240,7 @@ def _sweep_row(label: str, c: Any) -> list[str]:
         f"{kpa_g(mp.final_value, c.params):.1f}",
         f"{float(r['theta'][-1]) / DEG:.1f}",
         f"{float(np.abs(r['v']).max()) * 1e3:.0f}",
+        f"{float(r.t[-1]):g}",
     ]
 
 
@@ -209,6 +260,7 @@ def _sweep_table(sw: Sweeps) -> str:
         "p2 final (kPa gauge)",
         "theta final (deg)",
         "peak piston speed (mm/s)",
+        "run (s)",
     ]
     return md_table(header, rows)
 
@@ -331,6 +383,107 @@ def _physical_values(ph: Physical, th_final: float) -> dict[str, Any]:
     }
 
 
+# ---------------- Section 4.2, number by number ----------------
+def _d1_fit_values() -> dict[str, Any]:
+    f = d1_implied()
+    rows = [
+        [f"{d1 * 1e3:g}", f"{pct:+g}", f"{x:.4f}", f"{t:.4f}", f"{a:.4f}"] for d1, pct, x, t, a in f["points"]
+    ]
+    coeffs = [pt[4] for pt in f["points"]]
+    law = [((D1_REF / d1) ** 2 - 1) * 100 for d1, *_ in f["points"]]
+    return {
+        "d1_fit_table": md_table(
+            [
+                "d1 (mm)",
+                "published change (%)",
+                "x = (1 mm / d1)^2",
+                "implied time 0.632 s (1 + change) (s)",
+                "t / x (s)",
+            ],
+            rows,
+        ),
+        "d1_a": f["a"],
+        "d1_a_min": min(coeffs),
+        "d1_a_max": max(coeffs),
+        "d1_excess": f["excess_pct"],
+        "d1_inv_factor": PAPER["response_time"] / f["a"],
+        "d1_law_pcts": ", ".join(
+            f"{pt[0] * 1e3:g} mm: {v:+.1f} %" for pt, v in zip(f["points"], law, strict=True)
+        ),
+    }
+
+
+def _v_table(sw: Sweeps) -> str:
+    rows = []
+    for r in v_readings():
+        c = next(c for c in sw.V.cases if math.isclose(c.value, r["V"]))
+        rows.append(
+            [
+                f"{r['V'] * 1e6:g}",
+                f"{r['inc']:g}",
+                f"{r['over_base']:.3f}",
+                f"{r['becomes']:.3f}",
+                f"{r['over_25']:.3f}",
+                f"{r['law']:.3f}",
+                fmt(ts(c.result), 3),
+            ]
+        )
+    header = [
+        "V (mL)",
+        '"increased by" (s)',
+        "(a) 0.632 s + it (s)",
+        "(b) it is the time (s)",
+        "(c) 0.316 s + it (s)",
+        "t ~ V: 0.632 s V / 50 mL (s)",
+        "model (s)",
+    ]
+    return md_table(header, rows)
+
+
+def _held_text(bl: Baseline) -> str:
+    if bl.held is None:
+        return (
+            '**The load "compensated in advance".** The paper\'s words can be read as the load held '
+            "at F(80 deg) = 35.2 N through the run. This model version has no option for that "
+            "(`load_model`), so the page shows the dynamic study under the angle-dependent load only; "
+            "the rows for the held load appear once the option exists. In the fixed isothermal "
+            "chamber p2 does not feel the piston, so every response time above is the same under "
+            "either reading; only the opening differs."
+        )
+    th = float(bl.held["theta"][-1]) / DEG
+    return (
+        '**The load "compensated in advance", both readings.** With the load held at F(80 deg) '
+        f"(`load_model = held_at_target`) p2 settles in {fmt(ts(bl.held), 3, 's')} (angle-dependent "
+        f"load: {fmt(ts(bl.run), 3, 's')}) and the plate ends at {th:.1f} deg after "
+        f"{float(bl.held.t[-1]):g} s (angle-dependent: {float(bl.run['theta'][-1]) / DEG:.1f} deg). "
+        "The held load is the reading that matches the paper's figures, whose openings reach 80 deg; "
+        "the response times of p2 do not depend on the reading in the fixed chamber."
+    )
+
+
+def _published_values(bl: Baseline, sw: Sweeps) -> dict[str, Any]:
+    t2 = t2_implied()
+    runs = [c.result for st in (sw.d1, sw.V, sw.T2) for c in st.cases if c.result is not None]
+    longer = sorted({float(r.t[-1]) for r in runs if float(r.t[-1]) > T_SWEEP})
+    extend_text = (
+        f"Each case runs {T_SWEEP:g} s; a case whose p2 is still moving at the end runs again, twice "
+        f"as long, up to {T_EXTEND_MAX:g} s"
+        + (f" (here: {', '.join(f'{t:g} s' for t in longer)})." if longer else " (no case needed it).")
+    )
+    return {
+        "rule_text": RULE_TEXT,
+        "extend_text": extend_text,
+        "published_table": quoted_table(checks.published_rows(bl, sw)),
+        "V_QUOTE": V_QUOTE,
+        "v_table": _v_table(sw),
+        "t2_times": ", ".join(f"{T - 273.15:g} degC: {t:.3f} s" for T, t, _ in t2),
+        "t2_exponents": ", ".join(f"{m:.3f} ({T - 273.15:g} degC)" for T, _, m in t2),
+        "t_base": fmt(ts(bl.run), 3, "s"),
+        "held_text": _held_text(bl),
+        **_d1_fit_values(),
+    }
+
+
 # ---------------- the report ----------------
 def _default_workers(workers: int | None) -> int:
     if workers is None:
@@ -360,14 +513,14 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
     alt = ServoParams.with_values(base, **ALT_LINKAGE)
 
     figs = {
-        "torque_motor": fig07_torque_motor(plt, base, fig_dir),
-        "flapper": fig08_flapper(plt, base, fig_dir),
-        "actuator": fig09_actuator(plt, base, alt, fig_dir),
-        "load": fig10_load(plt, base, alt, fig_dir),
-        "n_family": fig12_n_family(plt, base, fig_dir),
+        "load": fig07_load(plt, base, alt, fig_dir),
+        "torque_motor": fig08_torque_motor(plt, base, fig_dir),
+        "flapper": fig09_flapper(plt, base, fig_dir),
+        "actuator": fig10_actuator(plt, base, alt, fig_dir),
+        "n_family": n_family(plt, base, fig_dir),
     }
-    figs["baseline"], bl = fig13_16_baseline(plt, base, alt, npt, fig_dir)
-    sweep_figs, sw = fig17_24_sweeps(plt, base, npt, workers, fig_dir)
+    figs["baseline"], bl = baseline(plt, base, alt, npt, fig_dir)
+    sweep_figs, sw = fig13_24_sweeps(plt, base, npt, workers, fig_dir)
     figs.update(sweep_figs)
     figs["closed_loop"], cl = closed_loop(plt, base, npt, fig_dir)
     figs["physical"], ph = physical_vs_paper(plt, base, cl.scenario, npt, fig_dir)
@@ -390,9 +543,11 @@ def reproduce(output_dir: str | Path = "docs", *, quick: bool = False, workers: 
         "link_table": _linkage_table(lf, la),
         **_static_values(base),
         **_baseline_values(base, alt, bl, lf),
-        **_d1_025_values(sw.d1),
+        **_d1_025_values(sw.d1, lf["ph_peak"]),
+        **_hot_values(base),
         **_n_family_values(nff),
         **_sweep_values(sw),
+        **_published_values(bl, sw),
         **_closed_loop_values(cl),
         **_linear_values(lin80),
     }

@@ -52,6 +52,27 @@ def map_runs(
     return pool_map(_task, tasks, workers)
 
 
+T_EXTEND_MAX = 48.0  # s, the longest a still-moving case is extended to
+
+
+def settled(r: SimResult) -> bool:
+    """Whether p2 has settled in ``r``: the model's ``settled`` flag where its metrics have one;
+    otherwise a 2 % settling time within the first half of the run (not a creep cut off by the end)."""
+    m = r.metrics["p2"]
+    flag = getattr(m, "settled", None)
+    if flag is not None:
+        return bool(flag) or getattr(m, "reason", None) != "still_moving"
+    return m.settling_time_2pct is not None and m.settling_time_2pct <= 0.5 * float(r.t[-1])
+
+
+def extend(p: ServoParams, sc: Scenario, r: SimResult, n_points: int) -> SimResult:
+    """Double the run's length while p2 is still moving, up to :data:`T_EXTEND_MAX`."""
+    while not settled(r) and 2 * sc.t_end <= T_EXTEND_MAX:
+        sc = sc.model_copy(update={"t_end": 2 * sc.t_end})
+        r = run(p, sc, n_points)
+    return r
+
+
 def sweep_study(
     base: ServoParams,
     name: str,
@@ -62,10 +83,12 @@ def sweep_study(
     workers: int,
     scenario: Scenario,
 ) -> Study:
-    """One parameter at a time about ``base`` with the open-loop step, as the paper's studies."""
+    """One parameter at a time about ``base`` with the open-loop step, as the paper's studies; a
+    case still moving at the end of the run is run again, twice as long (:func:`extend`)."""
     st = Study(name, name)
     params = [apply_case(base, {name: v}, hold) for v in values]
     outs = map_runs([(p, scenario) for p in params], n_points, workers)
     for v, p, (res, err) in zip(values, params, outs, strict=True):
-        st.cases.append(Case(label(v), p, v, res, err))
+        full = None if res is None else extend(p, scenario, res, n_points)
+        st.cases.append(Case(label(v), p, v, full, err))
     return st
