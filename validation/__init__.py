@@ -9,12 +9,14 @@ the model specification (F. Yang et al., Aerospace 11(11) 868, 2024), kept in
 The package, by concern:
 
 * :mod:`~validation.paper`: the published values, the report's fixed choices, the :class:`Check` row;
-* :mod:`~validation.figures`: one function per paper figure (it computes its data and draws it):
-  Figs. 7-10 (torque motor, flapper valve, actuator, aerodynamic load), Fig. 12 (the n-family),
-  Figs. 13-16 (the open-loop ``feedforward_step`` to 80 deg), Figs. 17-24 (the d1 with n held,
-  V and T2 studies of :data:`model.sweeps.PAPER_STUDIES`), and the extensions (the closed-loop
-  ``angle_step``, the ``physical`` preset against ``paper``);
-* :mod:`~validation.checks`: the paper-against-model rows;
+* :mod:`~validation.figures`: one function per paper figure (it computes its data and draws it),
+  under the paper's numbers: Fig. 7 (aerodynamic load), 8 (torque motor), 9 (flapper valve),
+  10 (actuator), 13-16 (d1 with n held), 17-20 (V) and 21-24 (T2, the studies of
+  :data:`model.sweeps.PAPER_STUDIES`); and, named rather than numbered because the paper has no
+  figure of its own for them, the n-family, the baseline (the open-loop ``feedforward_step`` to
+  80 deg), the closed-loop ``angle_step`` and the ``physical`` preset against ``paper``;
+* :mod:`~validation.checks`: the paper-against-model rows, and every published number of
+  Section 4.2 and the abstract under the one rule of :data:`~validation.paper.RULE_TEXT`;
 * :mod:`~validation.facts`, :mod:`~validation.studies`, :mod:`~validation.plots`: the numbers,
   the simulated cases and matplotlib;
 * :mod:`~validation.render`: the page's template and tables;

@@ -172,7 +172,7 @@ class Quoted:
             self.case,
             self.quote,
             model + (f" ({self.model_note})" if self.model_note else ""),
-            "-" if d is None else f"{d:+.{nd}f} {du}",
+            "-" if d is None else f"{round(d, nd) + 0.0:+.{nd}f} {du}",
             f"+- {rule_tolerance(self.published, self.kind):.4g} {du}",
             self.verdict(),
         ]

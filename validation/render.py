@@ -210,6 +210,8 @@ supplied) to the peak of the holding pressure, the stable branch an open-loop cu
 
 ![baseline](validation/{figs[baseline]})
 
+The baseline (d1 = 1 mm, V = 50 mL, T2 = 180 degC) is the reference case of each of the paper's
+three studies; the paper has no figure of its own for it, so the figure is named, not numbered.
 The baseline: p2 settles (2 %) in {settling}, t63 = {t63}, 10-90 % rise
 {rise_time}; the piston leaves its stop at t = {leave_t:.3f} s
 (p2 = {p2_break_dyn:.2f} kPa gauge). The ripple on the piston speed ({ripple_hz:.1f} Hz) is the
