@@ -109,7 +109,7 @@ def test_the_one_rule_decides_every_row(report):
     text = report[1].read_text()
     for r in rows:
         if r.model is None:
-            assert r.verdict().startswith("cannot run: ")
+            assert r.verdict().startswith(("cannot run: ", "not settled", "a case did not"))
         else:
             expect = "agrees" if one_rule(r.published, r.model, r.kind) else "**disagrees**"
             assert r.verdict() == expect, r
@@ -148,7 +148,7 @@ def test_rule_band_and_verdicts_on_fixed_values():
     assert rule_tolerance(0.168, "delta") == pytest.approx(0.0084)
     assert Quoted("x", "", 0.048, 0.052, "delta").verdict() == "agrees"
     assert Quoted("x", "", 0.048, 0.038, "delta").verdict() == "**disagrees**"
-    assert Quoted("x", "", 1719.94, None, "pct", note="why").verdict() == "cannot run: why"
+    assert Quoted("x", "", 1719.94, None, "pct", note="cannot run: why").verdict() == "cannot run: why"
 
 
 def test_paper_inconsistency_is_computed():
@@ -196,3 +196,18 @@ def test_static_checks_are_rows_beside_the_published_values():
     table = checks_table(rows)
     assert table.splitlines()[0] == "| figure | paper | model | tolerance | verdict |"
     assert len(table.splitlines()) == 2 + len(rows)
+
+
+def test_held_load_rows_are_conditional_on_the_option():
+    """The held-load rows run only when ServoParams has ``load_model``; both shapes render."""
+    from model import ServoParams
+    from validation import checks
+    from validation.figures import Baseline, has_held_load, open_loop_step
+    from validation.studies import run
+
+    assert has_held_load() == ("load_model" in ServoParams.model_fields)
+    r = run(ServoParams(), open_loop_step(), 301)
+    absent = checks.held_load_rows(Baseline(r, r, r))
+    assert len(absent) == 1 and absent[0].verdict == "not run" and "load_model" in absent[0].model
+    present = checks.held_load_rows(Baseline(r, r, r, held=r))  # the row's shape, with a stand-in run
+    assert [c.published for c in present] == ["0.632 s", "80 deg"]

@@ -358,7 +358,10 @@ def _case(st: Study, value: float) -> Case:
 
 
 def _why(c: Case) -> str:
-    return (c.error or "no result") if c.result is None else "not settled within the run"
+    """The verdict of a row without a model value: the model's error, or that p2 did not settle."""
+    if c.result is None:
+        return "cannot run: " + (c.error or "no result")
+    return f"not settled within the {float(c.result.t[-1]):g} s run"
 
 
 def _vent_flag(c: Case) -> str:
@@ -446,7 +449,7 @@ def T2_rows(T2: Study) -> list[Quoted]:
             delta(t30, t230),
             "delta",
             f"{fmt(t30, 3, 's')} - {fmt(t230, 3, 's')}",
-            "a case did not run",
+            "a case did not run or did not settle",
         )
     )
     return rows
@@ -460,7 +463,7 @@ def published_rows(bl: Baseline, sw: Sweeps) -> list[Quoted]:
         PAPER["response_time"],
         ts(bl.run),
         "time",
-        note="not settled",
+        note="not settled within the run",
     )
     return [base_row, *d1_rows(sw.d1), *V_rows(sw.V), *T2_rows(sw.T2)]
 

@@ -130,7 +130,8 @@ class Quoted:
 
     ``published`` and ``model`` are the compared quantity (``kind``: ``pct`` a percentage change,
     ``time`` a time in s, ``delta`` a change of time in s); ``model`` is None when the case cannot
-    run (``note`` says why).
+    run or its p2 does not settle, and ``note`` then is the verdict ("cannot run: <the model's
+    error>" or "not settled ...").
 
     >>> q = Quoted("T2 = 230 degC", "-0.032 s", -0.032, -0.0318, "delta")
     >>> q.verdict(), q.cells()[3:5]
@@ -156,7 +157,7 @@ class Quoted:
     def verdict(self) -> str:
         ok = self.agrees()
         if ok is None:
-            return "cannot run: " + (self.note or "no result")
+            return self.note or "cannot run: no result"
         return verdict(ok)
 
     def cells(self) -> list[str]:
