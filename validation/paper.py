@@ -107,7 +107,7 @@ RULE_TEXT = (
     "compare the quantity the paper publishes (a percentage change for d1, a time for V, a "
     f"delta for T2); the verdict is *agrees* within +-{RULE_REL * 100:g} % of that quantity "
     f"(+-{RULE_ABS_DELTA_S:g} s absolute for a delta under 0.1 s), *disagrees* otherwise. One "
-    "tolerance for every row, one parameter set for every case"
+    "rule for every row, no per-row tolerance, one parameter set for every case"
 )
 UNITS = {"pct": "%", "time": "s", "delta": "s"}
 
