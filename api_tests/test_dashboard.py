@@ -144,6 +144,18 @@ def test_scene_channel_carries_no_series(client):
     assert MAX_SCENE_MESSAGE <= 4096
 
 
+def test_scene_channel_answers_hostile_frames_and_goes_on(client):
+    with client.websocket_connect("/dashboard/scene?session=hostile-00001") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        for frame in ["[" * 2000 + "]" * 2000, '{"type": "time", "t": ' + "9" * 400 + "}", "{", '"x"']:
+            ws.send_text(frame)
+            msg = ws.receive_json()
+            assert msg["type"] == "error" and msg["detail"], msg
+        ws.send_text(json.dumps({"type": "time", "t": 0.1}))  # still open and reading
+        ws.send_text("[" * 2000 + "]" * 2000)
+        assert ws.receive_json()["type"] == "error"
+
+
 def test_unknown_run_reference_is_a_typed_error(client):
     with client.websocket_connect("/dashboard/scene?session=stale-ref-0001") as ws:
         assert ws.receive_json()["type"] == "hello"

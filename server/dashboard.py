@@ -278,8 +278,10 @@ async def _scene_channel(ws: WebSocket, app: FastAPI, settings: Settings) -> Non
                 await ws.send_json(
                     {"type": "error", "code": RUN_NOT_CACHED, "run": exc.key, "detail": str(exc)}
                 )
-            except (ValueError, TypeError, KeyError) as exc:
-                await ws.send_json({"type": "error", "detail": f"bad scene message: {exc}"})
+            except RecursionError:
+                await ws.send_json({"type": "error", "detail": "bad scene message: nested too deeply"})
+            except Exception as exc:  # never drop the channel over one message: say what failed
+                await ws.send_json({"type": "error", "detail": f"bad scene message: {exc}"[:300]})
     except WebSocketDisconnect:
         pass
     finally:
