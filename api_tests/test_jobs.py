@@ -115,9 +115,14 @@ def test_cancel(jc: TestClient) -> None:
     job_id = jc.post("/api/jobs", json=body).json()["id"]
     r = jc.delete(f"/api/jobs/{job_id}")
     assert r.status_code == 200 and r.json()["state"] == "cancelled"
+    done_at_cancel = r.json()["progress"]["done"]
     j = wait_job(jc, job_id)
     assert j["state"] == "cancelled" and j["progress"]["done"] < 40
     assert jc.delete(f"/api/jobs/{job_id}").json()["state"] == "cancelled"
+    # cancel is final: a batch in flight when DELETE answered lands nowhere
+    time.sleep(1.0)
+    rows = jc.get(f"/api/jobs/{job_id}/results").json()["rows"]
+    assert len(rows) == done_at_cancel == jc.get(f"/api/jobs/{job_id}").json()["progress"]["done"]
 
 
 def test_404(jc: TestClient) -> None:

@@ -191,9 +191,16 @@ class JobStore:
         return self.record_many(job_id, [(idx, row)]) == 1
 
     def record_many(self, job_id: str, rows: list[tuple[int, dict[str, Any]]]) -> int:
-        """Write the rows of several cases in one transaction, each once; returns how many were new."""
+        """Write the rows of several cases in one transaction, each once; returns how many were new.
+
+        Nothing is written to a job that is no longer active: once a cancel has answered, a batch
+        still in flight lands nowhere (the state is read in the same transaction as the writes).
+        """
         new = failed = 0
         with self.transaction() as db:
+            state = db.execute("SELECT state FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if state is None or state[0] not in ACTIVE:
+                return 0
             for idx, row in rows:
                 ok = bool(row.get("ok"))
                 cur = db.execute(
