@@ -80,15 +80,66 @@ CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, created);
 ACTIVE = ("queued", "running")
 
 
+SCHEMA_VERSION = 1  # PRAGMA user_version of a job database this code wrote
+
+
+class StoreUnavailable(RuntimeError):
+    """The job database cannot be used (a read-only or missing data dir, a damaged or foreign
+    file, a failing disk); the message says why. Jobs answer 503 with it; the rest serves."""
+
+
 class JobStore:
-    """The job database. Short-lived connections, one transaction per write."""
+    """The job database. Short-lived connections, one transaction per write.
+
+    Opening checks the file before anything is written: a file that is empty, fails SQLite's
+    ``quick_check`` or holds another schema is moved aside (``<name>.damaged-<time>``, logged
+    with both paths) and :class:`StoreUnavailable` is raised: a damaged store is never emptied
+    silently.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with self._connect() as db:
-            db.execute("PRAGMA journal_mode=WAL")
-            db.executescript(SCHEMA)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            problem = self._damage()
+            if problem is not None:
+                self._quarantine(problem)
+            with self._connect() as db:
+                db.execute("PRAGMA journal_mode=WAL")
+                db.executescript(SCHEMA)
+                db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+        except (sqlite3.Error, OSError) as exc:
+            raise StoreUnavailable(f"the job database {self.path} cannot be opened: {exc}") from None
+
+    def _damage(self) -> str | None:
+        """Why an existing database file cannot be used as it is, or None (new, or sound)."""
+        if not self.path.exists():
+            return None
+        if self.path.stat().st_size == 0:
+            return "the file is empty (0 bytes)"
+        try:
+            with self._connect() as db:
+                check = db.execute("PRAGMA quick_check").fetchone()[0]
+                if check != "ok":
+                    return f"SQLite's quick_check says: {check}"
+                tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+                version = db.execute("PRAGMA user_version").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            return f"it is not a readable SQLite database: {exc}"
+        if tables and not {"jobs", "results"} <= tables:
+            return f"it holds other tables ({', '.join(sorted(tables))}), not a job store"
+        if version > SCHEMA_VERSION:
+            return f"its schema version {version} is newer than this server's {SCHEMA_VERSION}"
+        return None
+
+    def _quarantine(self, problem: str) -> None:
+        aside = self.path.with_name(f"{self.path.name}.damaged-{time.strftime('%Y%m%dT%H%M%S')}")
+        for suffix in ("", "-wal", "-shm"):
+            src = Path(str(self.path) + suffix)
+            if src.exists():
+                src.rename(Path(str(aside) + suffix))
+        log.error("job database %s is damaged (%s): moved aside to %s", self.path, problem, aside)
+        raise StoreUnavailable(f"the job database was damaged ({problem}) and is kept aside at {aside}")
 
     @contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
@@ -322,7 +373,13 @@ class JobRunner:
 
     def __init__(self, settings: Settings, store: JobStore | None = None) -> None:
         self.settings = settings
-        self.store = store or JobStore(settings.job_db_path)
+        self.unavailable: str | None = None  # why there is no job store (the jobs routes say it)
+        self.degraded: str | None = None  # the last storage error while the store cannot write
+        try:
+            self.store = store or JobStore(settings.job_db_path)
+        except StoreUnavailable as exc:
+            log.error("jobs are unavailable: %s", exc)
+            self.unavailable = str(exc)
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._cancelled: set[str] = set()
@@ -334,6 +391,8 @@ class JobRunner:
 
     # --- lifecycle ---
     def start(self) -> None:
+        if self.unavailable is not None:
+            return
         self._thread = threading.Thread(target=self._loop, name="apu-servo-jobs", daemon=True)
         self._thread.start()
 
@@ -360,9 +419,17 @@ class JobRunner:
     def counts(self) -> dict[str, int]:
         """Jobs by state, read at most once a second (health asks on the event loop)."""
         now = time.monotonic()
-        if now - self._counts_at > 1.0:
-            self._counts, self._counts_at = self.store.counts(), now
+        if self.unavailable is None and now - self._counts_at > 1.0:
+            self._counts_at = now
+            try:
+                self._counts = self.store.counts()
+            except sqlite3.Error as exc:
+                self.degraded = f"the job store cannot be read: {exc}"
         return self._counts
+
+    def status(self) -> str | None:
+        """Why jobs are not working now (unavailable, or degraded by a storage error), or None."""
+        return self.unavailable or self.degraded
 
     # --- the loop ---
     def _executor(self) -> _LocalPool | _DaskPool:
@@ -375,18 +442,34 @@ class JobRunner:
             return self._pool
 
     def _loop(self) -> None:
+        """Run jobs until stopped; a storage error (disk full, a read-only remount, a damaged
+        page) never ends the loop: health says 'degraded' with the reason, the loop waits and
+        tries again, and the jobs go on by themselves once the store writes again."""
+        backoff = 0.5
         while not self._stop.is_set():
-            job_id = self.store.next_active()
-            if job_id is None:
-                self._wake.wait(1.0)
-                self._wake.clear()
-                continue
             try:
-                self._run(job_id)
-            except Exception as exc:  # the executor itself failed: mark the job, keep serving
-                log.exception("job %s failed", job_id)
-                if not self._stop.is_set():
-                    self.store.set_state(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
+                self._step()
+                self.degraded, backoff = None, 0.5
+            except (sqlite3.Error, OSError) as exc:
+                self.degraded = f"the job store cannot write: {type(exc).__name__}: {exc}"
+                log.error("jobs: %s (retrying in %.1f s)", self.degraded, backoff)
+                self._stop.wait(backoff)
+                backoff = min(2 * backoff, 10.0)
+
+    def _step(self) -> None:
+        job_id = self.store.next_active()
+        if job_id is None:
+            self._wake.wait(1.0)
+            self._wake.clear()
+            return
+        try:
+            self._run(job_id)
+        except (sqlite3.Error, OSError):
+            raise  # the store's fault, not the job's: the loop retries it
+        except Exception as exc:  # the executor itself failed: mark the job, keep serving
+            log.exception("job %s failed", job_id)
+            if not self._stop.is_set():
+                self.store.set_state(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
 
     def _run(self, job_id: str) -> None:
         job = self.store.load(job_id)

@@ -272,7 +272,10 @@ class ErrorOut(BaseModel):
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(
+        description="'degraded' while a part cannot work (the job store): 'problems' says why."
+    )
+    problems: list[str] = Field(default_factory=list, description="What is degraded, and why.")
     version: str
     versions: dict[str, str]
     jobs: dict[str, int]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import sqlite3
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -319,6 +320,14 @@ def install_handlers(app: FastAPI) -> None:
         else:
             items = [error_item([], str(detail), None, f"http_{exc.status_code}")]
         return ErrorResponse({"detail": items}, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(sqlite3.Error)
+    async def _store(request: Request, exc: sqlite3.Error) -> JSONResponse:
+        job = request.path_params.get("job_id")
+        what = f"job {job!r}" if job else "the job store"
+        msg = f"{what} cannot be read or written: {type(exc).__name__}: {exc}"
+        log.error("jobs: %s", msg)
+        return ErrorResponse({"detail": [error_item([], msg, None, "store_error")]}, status_code=503)
 
     @app.exception_handler(ModelError)
     async def _model(request: Request, exc: ModelError) -> JSONResponse:

@@ -29,9 +29,11 @@ async def health(request: Request) -> Health:
     loop is not blocked by simulations or jobs."""
     runner = getattr(request.app.state, "jobs", None)
     counts = runner.counts() if runner is not None else {}
+    problem = runner.status() if runner is not None else None
     v = _versions()
     return Health(
-        status="ok",
+        status="degraded" if problem else "ok",
+        problems=[f"jobs: {problem}"] if problem else [],
         version=v.get("apu-servo", "0"),
         versions=v,
         jobs=counts,

@@ -33,7 +33,12 @@ NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut, "descript
 
 
 def _runner(request: Request) -> Any:
-    return request.app.state.jobs
+    """The job runner, or a 503 that says why there are no jobs (the rest of the API serves)."""
+    runner = request.app.state.jobs
+    if runner is None or runner.unavailable is not None:
+        why = "the server is starting" if runner is None else runner.unavailable
+        raise HTTPException(503, f"jobs are unavailable: {why}")
+    return runner
 
 
 def _links(job_id: str) -> dict[str, str]:
