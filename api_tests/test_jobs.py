@@ -63,7 +63,8 @@ def test_sweep_grid_with_hold_and_results(jc: TestClient) -> None:
     assert all(row["p2.settling_time_5pct"] is None or row["p2.settling_time_5pct"] > 0 for row in rows)
     text = jc.get(f"/api/jobs/{job_id}/results", params={"format": "csv"}).text
     table = list(csv.DictReader(line for line in io.StringIO(text) if not line.startswith("#")))
-    assert len(table) == 4 and "p2.settling_time_2pct" in table[0] and table[0]["case"] == "0"
+    assert len(table) == 4 and "p2.settling_time_2pct [s]" in table[0] and table[0]["case"] == "0"
+    assert list(table[0])[:2] == ["case", "d1 [m]"]  # the case index first, units in the headers
 
 
 def test_monte_carlo_and_cases_with_series(jc: TestClient) -> None:

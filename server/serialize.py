@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from model.params import error_line
+from model.params import ServoParams, error_line, field_meta
+from model.results import SERIES
 from model.version import MODEL_VERSION
 
 __all__ = [
@@ -89,10 +90,27 @@ def series_csv(series: dict[str, Any], units: dict[str, str]) -> str:
     return buf.getvalue()
 
 
+def column_unit(name: str) -> str | None:
+    """The SI unit of a study column: a parameter's (``d1`` -> m), a metric's (``p2.final_value``
+    -> Pa, ``theta.settling_time_2pct`` -> s, ``y.overshoot_pct`` -> %), None for the others."""
+    if "." in name:
+        series, metric = name.split(".", 1)
+        if metric.endswith("_pct"):
+            return "%"
+        if "time" in metric or metric == "t63":
+            return "s"
+        if metric in ("initial_value", "final_value", "peak") and series in SERIES:
+            return SERIES[series][0]
+        return None
+    unit = field_meta(ServoParams, name).get("unit") if name in ServoParams.model_fields else None
+    return None if unit in (None, "1") else str(unit)
+
+
 def rows_csv(rows: list[dict[str, Any]]) -> str:
-    """A CSV table of study rows (one per case), after the versions' comment line; the column
-    set is the union, in first-seen order."""
-    cols: list[str] = []
+    """A CSV table of study rows (one per case), after the versions' comment line: the case index
+    first, then the union of the columns in first-seen order, each with its SI unit in the header
+    (``d1 [m]``, ``p2.settling_time_2pct [s]``)."""
+    cols: list[str] = ["case"]
     for r in rows:
         for k in r:
             if k != "series" and k not in cols:
@@ -100,7 +118,7 @@ def rows_csv(rows: list[dict[str, Any]]) -> str:
     buf = io.StringIO()
     buf.write(csv_comment())
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
+    w.writerow([c if column_unit(c) is None else f"{c} [{column_unit(c)}]" for c in cols])
     for r in rows:
         w.writerow(["" if jsonable(r.get(c)) is None else jsonable(r.get(c)) for c in cols])
     return buf.getvalue()
