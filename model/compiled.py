@@ -21,8 +21,18 @@ net force exceeds the static friction; events are located on the dense output to
 can stop after a number of output samples and resume from its saved state exactly as if it had
 not stopped, so chunked streams equal whole runs.
 
-Everything is ``cache=True``: the first import after installation compiles (tens of seconds) and
-writes the machine code next to this file (or to ``NUMBA_CACHE_DIR``); later processes load it.
+The parameter vector
+--------------------
+``P`` is one flat float array; its layout is the table below (:class:`SlotTable`): each line
+declares a slot, returns its index (the ``I_*`` names, plain integers that numba folds into the
+code) and says where the value comes from, a ServoParams field, a value derived from those by
+:func:`derive_into`, or a value of the scenario and its context. :func:`pack_params` and
+:func:`pack` fill ``P`` from the same table, and the import fails, naming the field, if
+ServoParams has a field that is neither packed nor listed in ``_NOT_PACKED`` with the reason.
+
+Everything is cached on disk (:func:`model._jit.jit`, ``njit(cache=True)`` with the cache keyed on
+all the compiled path's sources, see :mod:`model._jit`): the first import after a change
+compiles (tens of seconds), later processes load the machine code.
 
 Calls between compiled functions cost: each array argument travels as a struct of seven words
 with an atomic reference count taken and dropped around the call, and LLVM cannot optimise
@@ -39,85 +49,169 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from numba import njit
+from pydantic import BaseModel
 
-# --- the parameter vector ----------------------------------------------------------------------
-(
-    I_P1,
-    I_P0,
-    I_T2,
-    I_TSUP,
-    I_C1,
-    I_K,
-    I_R,
-    I_D1,
-    I_D2,
-    I_LC0,
-    I_TMA,
-    I_TMB,
-    I_TMC,
-    I_TAUTM,
-    I_IMAX,
-    I_V,
-    I_POLY,
-    I_NPOLY,
-    I_A1,
-    I_A01,
-    I_MY,
-    I_KY,
-    I_PRELOAD,
-    I_BY,
-    I_STRIBECK,
-    I_FC,
-    I_FS,
-    I_VST,
-    I_VSM,
-    I_L1,
-    I_L2,
-    I_B0,
-    I_G0,
-    I_LA1,
-    I_LB1,
-    I_LC1,
-    I_LA2,
-    I_LB2,
-    I_LC2,
-    I_LA3,
-    I_LB3,
-    I_LC3,
-    I_LSCALE,
-    # scenario
-    I_KIND,
-    I_TARGET,
-    I_CURRENT,
-    I_I0,
-    I_TSTEP,
-    I_KP,
-    I_KI,
-    I_KD,
-    I_FF,
-    I_IFF,
-    I_PROF_SHAPE,
-    I_PROF_START,
-    I_PROF_END,
-    I_PROF_T0,
-    I_PROF_DUR,
-    I_PROF_OFF,
-    I_PROF_AMP,
-    I_PROF_FREQ,
-    # derived
-    I_STROKE,
-    I_FSTATIC,
-    I_RC,
-    I_E,
-    I_FFC,
-    I_KINV,
-    I_P1K,
-    I_P0K,
-    N_P,
-) = range(70)
+from ._jit import jit
+from .params import ServoParams
+
+
+# --- the parameter vector P: one table -----------------------------------------------------------
+class SlotTable:
+    """The layout of ``P``: each slot's index, and where its value comes from.
+
+    Built one slot at a time below; each call returns the slot's index, so the ``I_*`` names the
+    compiled functions read (plain integers: numba folds them into the code) and the packing of
+    :func:`pack_params` and :func:`pack` come from the same lines. Sources: a
+    :class:`~model.params.ServoParams` field (``field``), a value computed from those slots by the
+    compiled :func:`derive_into` (``derived``), or a value of the scenario or of its
+    :class:`~model.system.Context` (``run``).
+    """
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.fields: dict[str, tuple[int, Callable[[Any], float]]] = {}
+        self.derived_slots: list[int] = []
+        self.run_slots: list[tuple[int, Callable[[Any], float]]] = []
+
+    def _new(self, name: str) -> int:
+        if name in self.names:
+            raise RuntimeError(f"model.compiled: slot {name!r} is declared twice")
+        self.names.append(name)
+        return len(self.names) - 1
+
+    def field(self, name: str, convert: Callable[[Any], float] = float) -> int:
+        """A ServoParams field, ``convert``-ed to a float (a choice to a flag, None to NaN)."""
+        i = self._new(name)
+        self.fields[name] = (i, convert)
+        return i
+
+    def derived(self, name: str) -> int:
+        """A value :func:`derive_into` computes from the field slots."""
+        i = self._new(name)
+        self.derived_slots.append(i)
+        return i
+
+    def run(self, name: str, source: Callable[[Any], float]) -> int:
+        """A value of the run: ``source(ctx)`` of its :class:`~model.system.Context`."""
+        i = self._new(name)
+        self.run_slots.append((i, source))
+        return i
+
+    def close(self, model: type[BaseModel], not_packed: dict[str, str]) -> int:
+        """Check that every field of ``model`` has a slot or a reason not to; the size of P."""
+        fields = set(model.model_fields)
+        missing = sorted(fields - set(self.fields) - set(not_packed))
+        stale = sorted((set(self.fields) | set(not_packed)) - fields)
+        if missing or stale:
+            raise RuntimeError(
+                "model.compiled's parameter vector is out of step with ServoParams: "
+                + (
+                    f"no slot for {', '.join(missing)} (add `I_X = _T.field(name)` to the table in "
+                    "model/compiled.py, or list it in _NOT_PACKED with the reason the compiled "
+                    "path does not need it); "
+                    if missing
+                    else ""
+                )
+                + (f"{', '.join(stale)} packed or listed but not a field" if stale else "")
+            )
+        return len(self.names)
+
+
+def _flag(value: str) -> Callable[[Any], float]:
+    return lambda v: float(v == value)
+
+
+def _nan_if_none(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _profile(name: str) -> Callable[[Any], float]:
+    return lambda ctx: 0.0 if ctx.sc.profile is None else float(getattr(ctx.sc.profile, name))
+
+
+_T = SlotTable()
+# ServoParams fields
+I_P1 = _T.field("p1")
+I_P0 = _T.field("p0")
+I_T2 = _T.field("T2")
+I_T0 = _T.field("T0", _nan_if_none)
+I_C1 = _T.field("C1")
+I_K = _T.field("k")
+I_R = _T.field("R")
+I_D1 = _T.field("d1")
+I_D2 = _T.field("d2")
+I_LC0 = _T.field("lc0")
+I_TMA = _T.field("tm_a0")
+I_TMB = _T.field("tm_b0")
+I_TMC = _T.field("tm_c0")
+I_TAUTM = _T.field("tau_tm")
+I_IMAX = _T.field("i_max")
+I_V = _T.field("V")
+I_POLY = _T.field("chamber", _flag("polytropic"))
+I_NPOLY = _T.field("n_poly")
+I_A1 = _T.field("A1")
+I_A01 = _T.field("A01")
+I_MY = _T.field("my")
+I_KY = _T.field("ky")
+I_PRELOAD = _T.field("preload")
+I_BY = _T.field("By")
+I_STRIBECK = _T.field("friction", _flag("stribeck"))
+I_FC = _T.field("Fc")
+I_FS = _T.field("Fs")
+I_VST = _T.field("v_stribeck")
+I_VSM = _T.field("v_smooth")
+I_L1 = _T.field("l1")
+I_L2 = _T.field("l2")
+I_B0 = _T.field("b0")
+I_G0 = _T.field("g0")
+I_LA1 = _T.field("a1")
+I_LB1 = _T.field("b1")
+I_LC1 = _T.field("c1")
+I_LA2 = _T.field("a2")
+I_LB2 = _T.field("b2")
+I_LC2 = _T.field("c2")
+I_LA3 = _T.field("a3")
+I_LB3 = _T.field("b3")
+I_LC3 = _T.field("c3")
+I_LSCALE = _T.field("load_scale")
+# derived from the fields (derive_into)
+I_TSUP = _T.derived("T_supply")  # ServoParams.T_supply
+I_RC = _T.derived("critical_ratio")  # of k
+I_E = _T.derived("pin_offset")  # l2 sin(b0) - l1 sin(g0), the linkage's lateral offset
+I_KINV = _T.derived("1/k")
+I_P1K = _T.derived("p1^(1/k)")
+I_P0K = _T.derived("p0^(1/k)")
+I_FSTATIC = _T.derived("static_friction")  # model.actuator.static_friction
+# the scenario and its context
+I_KIND = _T.run("kind", lambda ctx: _kind_number(ctx.sc))
+I_TARGET = _T.run("target", lambda ctx: float(ctx.sc.target))
+I_CURRENT = _T.run("current", lambda ctx: _nan_if_none(ctx.sc.current))
+I_I0 = _T.run("initial_current", lambda ctx: float(ctx.sc.initial_current))
+I_TSTEP = _T.run("t_step", lambda ctx: float(ctx.sc.t_step))
+I_KP = _T.run("controller.kp", lambda ctx: float(ctx.sc.controller.kp))
+I_KI = _T.run("controller.ki", lambda ctx: float(ctx.sc.controller.ki))
+I_KD = _T.run("controller.kd", lambda ctx: float(ctx.sc.controller.kd))
+I_FF = _T.run("controller.feedforward", lambda ctx: float(ctx.sc.controller.feedforward))
+I_IFF = _T.run("i_ff_target", lambda ctx: float(ctx.i_ff_target))  # feed-forward of the target
+I_FFC = _T.run("ff_of_target", lambda ctx: _ff_of_target(ctx))
+I_STROKE = _T.run("stroke", lambda ctx: float(ctx.stroke))
+I_PROF_SHAPE = _T.run("profile.shape", lambda ctx: _shape_number(ctx.sc.profile))
+I_PROF_START = _T.run("profile.start", _profile("start"))
+I_PROF_END = _T.run("profile.end", _profile("end"))
+I_PROF_T0 = _T.run("profile.t0", _profile("t0"))
+I_PROF_DUR = _T.run("profile.duration", _profile("duration"))
+I_PROF_OFF = _T.run("profile.offset", _profile("offset"))
+I_PROF_AMP = _T.run("profile.amplitude", _profile("amplitude"))
+I_PROF_FREQ = _T.run("profile.frequency", _profile("frequency"))
+# fields the compiled path does not read, and why
+_NOT_PACKED = {
+    "stroke": "the stroke comes from the run's context (ctx.stroke = ServoParams.stroke_eff)",
+}
+N_P = _T.close(ServoParams, _NOT_PACKED)
 
 KIND_FF, KIND_CURRENT, KIND_ANGLE, KIND_PROF_CURRENT, KIND_PROF_SETPOINT = range(5)
 SHAPE_RAMP, SHAPE_SINE, SHAPE_TABLE = range(3)
@@ -127,24 +221,24 @@ PR_LAMINAR = 0.999  # as model.flow.PR_LAMINAR
 
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def critical_ratio(k):
     """Twin of :func:`model.flow.critical_ratio`."""
     return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _psi_of(r, a, k):
     # r^(2/k) - r^((k+1)/k) = a^2 - r a with a = r^(1/k): one power, or none if a is known
     return math.sqrt(max(2.0 * k / (k - 1.0) * (a * a - r * a), 0.0))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _psi_raw(r, k):
     return _psi_of(r, r ** (1.0 / k), k)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def flow_function(r, k, rc=-1.0, a=-1.0):
     """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio and ``a``
     r^(1/k), if the caller knows them."""
@@ -158,7 +252,7 @@ def flow_function(r, k, rc=-1.0, a=-1.0):
     return _psi_of(r, a, k) if a >= 0.0 else _psi_raw(r, k)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
     """Twin of :func:`model.flow.orifice_flow` (scalar); ``apa``, ``apb`` = pa^(1/k), pb^(1/k)
     if the caller knows them: (pd/pu)^(1/k) is then a division, not a power."""
@@ -171,13 +265,13 @@ def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
     return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc, a))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def root_k(p2, P):
     """p2^(1/k), which both orifices' pressure ratios share (-1: not defined, p2 <= 0)."""
     return p2 ** P[I_KINV] if p2 > 0.0 else -1.0
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def q_in(p2, P, b=-1.0):
     """Twin of :func:`model.flow.q_in`; ``b`` = :func:`root_k` of p2 if known."""
     area = math.pi * P[I_D1] ** 2 / 4.0
@@ -186,7 +280,7 @@ def q_in(p2, P, b=-1.0):
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def q_out(p2, x1, P, b=-1.0):
     """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`); ``b`` as in q_in."""
     area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
@@ -195,7 +289,7 @@ def q_out(p2, x1, P, b=-1.0):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@jit()
 def static_pressure(x1, P, iterations=80):
     """Twin of :func:`model.flow.static_pressure` (scalar bisection, same iterations)."""
     lo, hi = P[I_P0], P[I_P1]
@@ -209,13 +303,13 @@ def static_pressure(x1, P, iterations=80):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def gap(i, P):
     """Twin of :func:`model.torque_motor.gap`."""
     return max(P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]), 0.0)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def load_force(theta, P):
     """Twin of :func:`model.aero.load_force`."""
     td = theta * RAD2DEG
@@ -227,7 +321,7 @@ def load_force(theta, P):
     return P[I_LSCALE] * f
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def dy_dtheta(theta, P):
     """Twin of :func:`model.linkage.dy_dtheta`."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
@@ -237,19 +331,19 @@ def dy_dtheta(theta, P):
     return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def spring_force(y, P):
     """Twin of :func:`model.actuator.spring_force`."""
     return P[I_KY] * y + P[I_PRELOAD]
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def drive_force(p2, y, theta, P):
     """Twin of :func:`model.actuator.drive_force`."""
     return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - load_force(theta, P)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def friction_force(v, P):
     """Twin of :func:`model.actuator.friction_force`."""
     sgn = math.tanh(v / P[I_VSM])
@@ -258,13 +352,13 @@ def friction_force(v, P):
     return P[I_FC] * sgn
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def acceleration(p2, y, v, theta, P):
     """Twin of :func:`model.actuator.acceleration`."""
     return (drive_force(p2, y, theta, P) - P[I_BY] * v - friction_force(v, P)) / P[I_MY]
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def profile_value(t, P, times, values):
     """Twin of :func:`model.system._profile_value` (scalar)."""
     shape = int(P[I_PROF_SHAPE])
@@ -281,7 +375,7 @@ def profile_value(t, P, times, values):
     return interp(t, times, values)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def interp(x, xp, fp):
     """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held)."""
     n = xp.shape[0]
@@ -302,7 +396,7 @@ def interp(x, xp, fp):
     return fp[lo] + (fp[hi] - fp[lo]) * ((x - xp[lo]) / dx)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
     (current, setpoint, integrator rate)."""
@@ -333,7 +427,7 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     return i, sp, dxi
 
 
-@njit(cache=True, forceinline=True)
+@jit(forceinline=True)
 def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     """Twin of :func:`model.system.rhs`, writing dx/dt into ``out``."""
     p2, y, v, ia = x[0], x[1], x[2], x[4]
@@ -360,7 +454,7 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     out[4] = (i_cmd - ia) / tau if tau > 0 else 0.0
 
 
-@njit(cache=True)
+@jit()
 def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
     """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint."""
     x = np.empty(5)
@@ -384,13 +478,13 @@ def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
         out[7, k] = sp
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def net_drive(x, P, th_grid, y_grid):
     """Twin of :func:`model.system._net_drive`."""
     return drive_force(x[0], x[1], interp(x[1], y_grid, th_grid), P)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def mode_at_rest(x, P, th_grid, y_grid):
     """Twin of :func:`model.system._mode_at_rest`."""
     if x[1] <= 0.0 and net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
@@ -400,7 +494,7 @@ def mode_at_rest(x, P, th_grid, y_grid):
     return FREE
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def event_value(j, x, mode, P, th_grid, y_grid):
     """The event functions of :func:`model.system._events`: j = 0, 1 off the stops, 0 on one."""
     if mode == FREE:
@@ -409,11 +503,24 @@ def event_value(j, x, mode, P, th_grid, y_grid):
     return sign * net_drive(x, P, th_grid, y_grid) - P[I_FSTATIC]
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _crossed(g0, g1, direction):
     if direction > 0:
         return g0 <= 0.0 <= g1
     return g0 >= 0.0 >= g1
+
+
+@jit()
+def derive_into(P):
+    """Fill the derived slots of ``P`` from its field slots (pack_params, and a run's changes)."""
+    t0 = P[I_T0]
+    P[I_TSUP] = P[I_T2] if math.isnan(t0) else t0
+    P[I_RC] = critical_ratio(P[I_K])
+    P[I_E] = P[I_L2] * math.sin(P[I_B0]) - P[I_L1] * math.sin(P[I_G0])
+    P[I_KINV] = 1.0 / P[I_K]
+    P[I_P1K] = P[I_P1] ** P[I_KINV]
+    P[I_P0K] = P[I_P0] ** P[I_KINV]
+    P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
 
 
 # --- RODAS4 coefficients (Hairer & Wanner, Solving ODEs II, IV.7; "RODAS4" set) -------------------
@@ -476,7 +583,7 @@ STAGE_D = np.array([D1, D2, D3, D4, 0.0, 0.0])
 SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _lu(a, piv):
     """In-place LU with partial pivoting of a small dense matrix; False if singular."""
     n = a.shape[0]
@@ -503,7 +610,7 @@ def _lu(a, piv):
     return True
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _lu_solve(a, piv, b):
     n = a.shape[0]
     for k in range(n):
@@ -522,7 +629,7 @@ def _lu_solve(a, piv, b):
         b[r] = s / a[r, r]
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _dense(s, y0, d1, d2, d3, out):
     """RODAS dense output: y0 + s (d1 + (1 - s) (d2 + s d3)), s in [0, 1]."""
     for i in range(y0.shape[0]):
@@ -537,7 +644,7 @@ ST_RUNNING, ST_DONE, ST_CHUNK, ST_FAILED, ST_CHATTER, ST_MAXSTEPS = range(6)
 MAX_EVENTS = 2000
 
 
-@njit(cache=True)
+@jit()
 def integrate_chunk(
     S,
     J,
@@ -806,56 +913,42 @@ EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open st
 _EMPTY = np.zeros(1)
 
 
-def pack_params(p) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _kind_number(sc: Any) -> float:
+    if sc.kind == "profile":
+        return float(KIND_PROF_SETPOINT if sc.profile.of == "setpoint" else KIND_PROF_CURRENT)
+    return float(_KINDS[sc.kind])
+
+
+def _ff_of_target(ctx: Any) -> float:
+    """The feed-forward current of the target, the same for the whole run."""
+    return float(interp(float(ctx.sc.target), ctx.theta_grid, ctx.iff_grid))
+
+
+def _shape_number(profile: Any) -> float:
+    return 0.0 if profile is None else float(_SHAPES[profile.shape])
+
+
+def pack_params(p: ServoParams) -> np.ndarray:
     """The parameter part of ``P`` for a :class:`~model.params.ServoParams` (scenario part zero)."""
     P = np.zeros(N_P)
-    vals = {
-        I_P1: p.p1, I_P0: p.p0, I_T2: p.T2, I_TSUP: p.T_supply, I_C1: p.C1, I_K: p.k, I_R: p.R,
-        I_D1: p.d1, I_D2: p.d2, I_LC0: p.lc0, I_TMA: p.tm_a0, I_TMB: p.tm_b0, I_TMC: p.tm_c0,
-        I_TAUTM: p.tau_tm, I_IMAX: p.i_max, I_V: p.V, I_POLY: float(p.chamber == "polytropic"),
-        I_NPOLY: p.n_poly, I_A1: p.A1, I_A01: p.A01, I_MY: p.my, I_KY: p.ky, I_PRELOAD: p.preload,
-        I_BY: p.By, I_STRIBECK: float(p.friction == "stribeck"), I_FC: p.Fc, I_FS: p.Fs,
-        I_VST: p.v_stribeck, I_VSM: p.v_smooth, I_L1: p.l1, I_L2: p.l2, I_B0: p.b0, I_G0: p.g0,
-        I_LA1: p.a1, I_LB1: p.b1, I_LC1: p.c1, I_LA2: p.a2, I_LB2: p.b2, I_LC2: p.c2,
-        I_LA3: p.a3, I_LB3: p.b3, I_LC3: p.c3, I_LSCALE: p.load_scale, I_RC: critical_ratio(p.k),
-        I_E: p.l2 * math.sin(p.b0) - p.l1 * math.sin(p.g0),
-        I_KINV: 1.0 / p.k, I_P1K: p.p1 ** (1.0 / p.k), I_P0K: p.p0 ** (1.0 / p.k),
-    }  # fmt: skip
-    for i, v in vals.items():
-        P[i] = v
+    for name, (i, convert) in _T.fields.items():
+        P[i] = convert(getattr(p, name))
+    derive_into(P)
     return P
 
 
 _pack_params_cached = functools.lru_cache(maxsize=256)(pack_params)
 
 
-def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
-    sc = ctx.sc
     P = _pack_params_cached(ctx.p).copy()
-    vals = {
-        I_TARGET: sc.target, I_CURRENT: math.nan if sc.current is None else sc.current,
-        I_I0: sc.initial_current, I_TSTEP: sc.t_step, I_KP: sc.controller.kp, I_KI: sc.controller.ki,
-        I_KD: sc.controller.kd, I_FF: float(sc.controller.feedforward), I_IFF: ctx.i_ff_target,
-        I_STROKE: ctx.stroke, I_FSTATIC: ctx.f_static,
-        I_FFC: interp(float(sc.target), ctx.theta_grid, ctx.iff_grid),
-    }  # fmt: skip
-    for i, v in vals.items():
-        P[i] = v
-    times, values = _EMPTY, _EMPTY
-    if sc.kind == "profile":
-        pr = sc.profile
-        P[I_KIND] = KIND_PROF_SETPOINT if pr.of == "setpoint" else KIND_PROF_CURRENT
-        P[I_PROF_SHAPE] = _SHAPES[pr.shape]
-        P[I_PROF_START], P[I_PROF_END], P[I_PROF_T0] = pr.start, pr.end, pr.t0
-        P[I_PROF_DUR], P[I_PROF_OFF], P[I_PROF_AMP], P[I_PROF_FREQ] = (
-            pr.duration, pr.offset, pr.amplitude, pr.frequency,
-        )  # fmt: skip
-        if pr.shape == "table":
-            times, values = np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)
-    else:
-        P[I_KIND] = _KINDS[sc.kind]
-    return P, times, values
+    for i, source in _T.run_slots:
+        P[i] = source(ctx)
+    pr = ctx.sc.profile
+    if pr is not None and pr.shape == "table":
+        return P, np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)
+    return P, _EMPTY, _EMPTY
 
 
 class CompiledRun:
