@@ -42,7 +42,7 @@ HERE = Path(__file__).resolve().parent
 
 # every module of model/ that a compiled function takes code or values from (this one included:
 # it decides where the cache lives)
-SOURCES = ("_jit.py", "compiled.py")
+SOURCES = ("_jit.py", "compiled.py", "kinds.py")
 
 
 def cache_key(texts: Iterable[bytes]) -> str:

@@ -56,6 +56,15 @@ import numpy as np
 from pydantic import BaseModel
 
 from ._jit import jit
+from .kinds import (
+    LAW_ANGLE_STEP,
+    LAW_CURRENT_STEP,
+    LAW_FEEDFORWARD_STEP,
+    LAW_PROFILE_CURRENT,
+    SHAPE_RAMP,
+    SHAPE_SINE,
+    SHAPES,
+)
 from .params import ServoParams
 
 
@@ -187,7 +196,10 @@ I_P1K = _T.derived("p1^(1/k)")
 I_P0K = _T.derived("p0^(1/k)")
 I_FSTATIC = _T.derived("static_friction")  # model.actuator.static_friction
 # the scenario and its context
-I_KIND = _T.run("kind", lambda ctx: _kind_number(ctx.sc))
+I_LAW = _T.run("law", lambda ctx: float(ctx.sc.law.number))  # model.kinds.LAWS
+I_CLOSED = _T.run("law.closed_loop", lambda ctx: float(ctx.sc.law.closed_loop))
+I_TIMEDEP = _T.run("law.time_dependent", lambda ctx: float(ctx.sc.law.time_dependent))
+I_HAS_TARGET = _T.run("law.has_target", lambda ctx: float(ctx.sc.law.has_target))
 I_TARGET = _T.run("target", lambda ctx: float(ctx.sc.target))
 I_CURRENT = _T.run("current", lambda ctx: _nan_if_none(ctx.sc.current))
 I_I0 = _T.run("initial_current", lambda ctx: float(ctx.sc.initial_current))
@@ -213,8 +225,6 @@ _NOT_PACKED = {
 }
 N_P = _T.close(ServoParams, _NOT_PACKED)
 
-KIND_FF, KIND_CURRENT, KIND_ANGLE, KIND_PROF_CURRENT, KIND_PROF_SETPOINT = range(5)
-SHAPE_RAMP, SHAPE_SINE, SHAPE_TABLE = range(3)
 FREE, LOW, HIGH = 0, 1, 2
 RAD2DEG = 180.0 / math.pi
 PR_LAMINAR = 0.999  # as model.flow.PR_LAMINAR
@@ -397,23 +407,36 @@ def interp(x, xp, fp):
 
 
 @jit(inline="always")
+def law_value(t, P, times, values):
+    """Twin of the laws of :func:`model.system.command` (``model.system._LAWS``): the setpoint
+    (NaN for none) and the current the law sets itself (NaN where the PID acts)."""
+    law = int(P[I_LAW])
+    before = t < P[I_TSTEP]
+    if law == LAW_FEEDFORWARD_STEP:
+        return P[I_TARGET], (P[I_I0] if before else P[I_IFF])
+    if law == LAW_ANGLE_STEP:
+        return P[I_TARGET], (P[I_I0] if before else math.nan)
+    if law == LAW_CURRENT_STEP:
+        return math.nan, (P[I_I0] if before else P[I_CURRENT])
+    if law == LAW_PROFILE_CURRENT:
+        return math.nan, profile_value(t, P, times, values)
+    return profile_value(t, P, times, values), math.nan  # LAW_PROFILE_SETPOINT
+
+
+@jit(inline="always")
 def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
     (current, setpoint, integrator rate)."""
-    kind = int(P[I_KIND])
-    before = t < P[I_TSTEP]
-    if kind == KIND_FF:
-        return (P[I_I0] if before else P[I_IFF]), P[I_TARGET], 0.0
-    if kind == KIND_CURRENT:
-        return (P[I_I0] if before else P[I_CURRENT]), math.nan, 0.0
-    if kind == KIND_PROF_CURRENT:
-        return profile_value(t, P, times, values), math.nan, 0.0
-    sp = P[I_TARGET] if kind == KIND_ANGLE else profile_value(t, P, times, values)
+    sp, i_set = law_value(t, P, times, values)
+    if P[I_CLOSED] < 0.5:
+        return i_set, sp, 0.0
+    if not math.isnan(i_set):
+        return i_set, sp, 0.0
     v, xi = x[2], x[3]
     e = sp - theta
     if P[I_FF] < 0.5:
         ff = 0.0
-    elif kind == KIND_ANGLE:
+    elif P[I_HAS_TARGET] > 0.5:
         ff = P[I_FFC]  # interp(target, th_grid, iff_grid), the same for the whole run (pack)
     else:
         ff = interp(sp, th_grid, iff_grid)
@@ -421,9 +444,6 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     i = min(max(u, 0.0), P[I_IMAX])
     windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
     dxi = 0.0 if (windup or P[I_KI] == 0.0) else e
-    if kind == KIND_ANGLE and before:
-        i = P[I_I0]
-        dxi = 0.0
     return i, sp, dxi
 
 
@@ -689,7 +709,7 @@ def integrate_chunk(
     t_end = S[S_TEND]
     rtol = S[S_RTOL]
     hmax = S[S_HMAX]
-    time_dependent = int(P[I_KIND]) >= KIND_PROF_CURRENT
+    time_dependent = P[I_TIMEDEP] > 0.5
     t_step = P[I_TSTEP]
     written = 0
     steps = 0
@@ -907,16 +927,8 @@ def integrate_chunk(
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------
-_KINDS = {"feedforward_step": KIND_FF, "current_step": KIND_CURRENT, "angle_step": KIND_ANGLE}
-_SHAPES = {"ramp": SHAPE_RAMP, "sine": SHAPE_SINE, "table": SHAPE_TABLE}
 EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open stop")
 _EMPTY = np.zeros(1)
-
-
-def _kind_number(sc: Any) -> float:
-    if sc.kind == "profile":
-        return float(KIND_PROF_SETPOINT if sc.profile.of == "setpoint" else KIND_PROF_CURRENT)
-    return float(_KINDS[sc.kind])
 
 
 def _ff_of_target(ctx: Any) -> float:
@@ -925,7 +937,7 @@ def _ff_of_target(ctx: Any) -> float:
 
 
 def _shape_number(profile: Any) -> float:
-    return 0.0 if profile is None else float(_SHAPES[profile.shape])
+    return 0.0 if profile is None else float(SHAPES.index(profile.shape))
 
 
 def pack_params(p: ServoParams) -> np.ndarray:

@@ -4,18 +4,11 @@ Every physical value accepts an SI number or a string with a unit (``"80 deg"``,
 
 Kinds
 -----
-``feedforward_step``
-    The paper's dynamic study: open loop, the current steps to the feed-forward current that
-    statically holds ``target`` against spring, preload and load ("compensated in advance").
-``angle_step``
-    Closed loop: the same feed-forward plus a PID law on the angle error (derivative on the
-    measured angle, integrator clamped while the current saturates), current limited to
-    0..i_max.
-``current_step``
-    Open loop, the current steps to ``current``.
-``profile``
-    A current (open loop) or setpoint (closed loop) profile: ramp, sine or a piecewise-linear
-    table.
+``Scenario.kind`` is one of :data:`model.kinds.ScenarioKind`; each kind's command law, its flags
+(closed loop, time dependent, uses ``target``) and the fields it requires are the table
+:data:`model.kinds.LAWS` (``feedforward_step``: the paper's open-loop step to the feed-forward of
+``target``; ``angle_step``: closed loop on the angle; ``current_step``: open loop to ``current``;
+``profile``: a current or setpoint ramp, sine or table). ``Scenario.law`` is the scenario's row.
 
 The default controller (PD with feed-forward, Kp = 2 mA/deg, Kd = 0.115 mA/(deg/s), Ki = 0) is
 the one MODEL_SPEC.md's calibration names; the paper gives no feedback law.
@@ -28,8 +21,13 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from .params import DEG, _Physical, _q
+from .kinds import Law, ProfileOf, ProfileShape, ScenarioKind, law_for, required_fields
+from .params import DEG, _Physical, _q, _range_text, field_meta
 from .units import UnitError, to_si
+
+SolverMethod = Literal["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"]
+COMPILED_METHOD = "Rodas4"  # the compiled path (model.compiled); the others are scipy's
+StartKind = Literal["unpressurised", "equilibrium"]
 
 
 class Controller(_Physical):
@@ -58,7 +56,7 @@ class Controller(_Physical):
 class Solver(_Physical):
     """Integrator settings. ``atol`` maps state names (p2, y, v, xi, i) to absolute tolerances."""
 
-    method: Literal["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"] = Field(
+    method: SolverMethod = Field(
         "Rodas4",
         description="'Rodas4' (default): the compiled path, a RODAS4 Rosenbrock integrator over "
         "numba twins of the model (model.compiled), about a millisecond a run. The others step "
@@ -96,8 +94,8 @@ class Profile(_Physical):
     Values are A (current) or rad (setpoint), or unit strings.
     """
 
-    of: Literal["current", "setpoint"] = "setpoint"
-    shape: Literal["ramp", "sine", "table"] = "ramp"
+    of: ProfileOf = "setpoint"
+    shape: ProfileShape = "ramp"
     start: float = 0.0
     end: float = 0.0
     t0: float = _q(0.0, "s", "s", 0.0, 3600.0, "Start time of the ramp or phase origin of the sine.")
@@ -168,7 +166,7 @@ class Scenario(_Physical):
     1.3963
     """
 
-    kind: Literal["feedforward_step", "angle_step", "current_step", "profile"] = "feedforward_step"
+    kind: ScenarioKind = "feedforward_step"
     target: float = _q(
         80 * DEG,
         "rad",
@@ -183,7 +181,7 @@ class Scenario(_Physical):
     )
     t_step: float = _q(0.0, "s", "s", 0.0, 3600.0, "Time of the step.")
     t_end: float = _q(3.0, "s", "s", 1e-3, 3600.0, "Duration of the run.")
-    start: Literal["unpressurised", "equilibrium"] = Field(
+    start: StartKind = Field(
         "unpressurised",
         description="'unpressurised': the solenoid opens at t = 0, p2 = p0, piston on its "
         "closed stop (the paper's tests). 'equilibrium': the static balance at initial_current.",
@@ -194,15 +192,19 @@ class Scenario(_Physical):
 
     @model_validator(mode="after")
     def _check_kind(self) -> Scenario:
-        if self.kind == "current_step" and self.current is None:
-            raise ValueError("current_step needs 'current' (allowed range 0 .. 100 mA)")
-        if self.kind == "profile" and self.profile is None:
-            raise ValueError("a 'profile' scenario needs a 'profile' object")
+        for name in required_fields(self.kind):
+            if getattr(self, name) is None:
+                meta = field_meta(Scenario, name)
+                what = f"allowed range {_range_text(meta)}" if meta else "an object"
+                raise ValueError(f"{self.kind} needs '{name}' ({what})")
         return self
+
+    @property
+    def law(self) -> Law:
+        """The scenario's command law and its flags (:data:`model.kinds.LAWS`)."""
+        return law_for(self.kind, None if self.profile is None else self.profile.of)
 
     @property
     def closed_loop(self) -> bool:
         """True for the kinds with the angle feedback (angle_step, setpoint profiles)."""
-        return self.kind == "angle_step" or (
-            self.kind == "profile" and self.profile is not None and self.profile.of == "setpoint"
-        )
+        return self.law.closed_loop

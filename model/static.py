@@ -7,7 +7,7 @@ and the report print and plot them the same way.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -19,7 +19,8 @@ from .params import ServoParams
 from .torque_motor import baffle_displacement, gap
 
 N_FAMILY = (1.28, 0.94, 0.64, 0.48, 0.32)
-CURVES = ("torque_motor", "flapper", "actuator", "chain", "n_family")
+CurveName = Literal["torque_motor", "flapper", "actuator", "chain", "n_family"]
+CURVES: tuple[str, ...] = get_args(CurveName)
 
 
 @dataclass(frozen=True)
@@ -124,14 +125,18 @@ def n_family(p: ServoParams, ns: tuple[float, ...] = N_FAMILY, n: int = 101) -> 
 
 def static_curve(name: str, p: ServoParams, n: int | None = None) -> StaticCurve:
     """The static curve ``name`` (one of :data:`CURVES`)."""
-    funcs = {
-        "torque_motor": torque_motor_curve,
-        "flapper": flapper_curve,
-        "actuator": actuator_curve,
-        "chain": chain_curve,
-        "n_family": n_family,
-    }
-    if name not in funcs:
+    if name not in _FUNCS:
         raise ValueError(f"curve = {name!r} is not known; allowed: {', '.join(CURVES)}")
-    f = funcs[name]
+    f = _FUNCS[name]
     return f(p) if n is None else f(p, n=n)  # type: ignore[operator]
+
+
+_FUNCS: dict[str, Any] = {
+    "torque_motor": torque_motor_curve,
+    "flapper": flapper_curve,
+    "actuator": actuator_curve,
+    "chain": chain_curve,
+    "n_family": n_family,
+}
+if tuple(_FUNCS) != CURVES:
+    raise RuntimeError(f"model.static: the curve functions {tuple(_FUNCS)} and CurveName {CURVES} differ")

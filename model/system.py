@@ -24,13 +24,13 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 from scipy.optimize import brentq
 
-from . import compiled
+from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import load_force, load_torque
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
@@ -38,7 +38,7 @@ from .linkage import check_assembly, dy_dtheta, y_of_theta
 from .metrics import step_metrics
 from .params import ServoParams
 from .results import METRIC_SERIES, SimResult
-from .scenario import Profile, Scenario
+from .scenario import COMPILED_METHOD, Profile, Scenario, SolverMethod
 from .torque_motor import armature_rate, current_for_gap, gap
 
 STATES = ("p2", "y", "v", "xi", "i")
@@ -136,7 +136,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     i_target = float("nan")
-    if sc.kind in ("feedforward_step", "angle_step"):
+    if sc.law.has_target:
         i_target = _ff_target(p, float(sc.target))
         if np.isnan(i_target):
             p_hold = float(holding_pressure(sc.target, p))
@@ -150,40 +150,74 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
     return Context(p, sc, stroke, theta_grid, y_grid, iff, f_static, i_target)
 
 
-def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
-    """Commanded current (A), setpoint (rad) and integrator rate at time(s) t and state(s) x.
+# --- the command laws (model.kinds.LAWS): each gives the setpoint (rad, NaN for none) and the
+# current it sets itself (A; NaN where the PID acts), as arrays over t
+def _law_feedforward_step(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    sc = ctx.sc
+    return np.full_like(t, sc.target), np.where(t < sc.t_step, sc.initial_current, ctx.i_ff_target)
 
-    Vectorised: t of shape (n,) with x of shape (5, n) evaluates a whole run at once.
-    Closed loop: ``i = clip(i_ff(sp) + kp e + ki xi - kd dtheta/dt, 0, i_max)``, e = sp - theta;
-    the integrator stops while the current saturates in the direction of the error (clamping
-    anti-windup).
-    """
-    sc, p = ctx.sc, ctx.p
-    t = np.asarray(t, dtype=float)
-    before = t < sc.t_step
-    if sc.kind == "feedforward_step":
-        i = np.where(before, sc.initial_current, ctx.i_ff_target)
-        return i, np.full_like(t, sc.target), np.zeros_like(t)
-    if sc.kind == "current_step":
-        i = np.where(before, sc.initial_current, float(sc.current or 0.0))
-        return i, np.full_like(t, np.nan), np.zeros_like(t)
-    if not sc.closed_loop:
-        assert sc.profile is not None
-        return _profile_value(sc.profile, t), np.full_like(t, np.nan), np.zeros_like(t)
-    sp = np.full_like(t, sc.target) if sc.kind == "angle_step" else _profile_value(sc.profile, t)  # type: ignore[arg-type]
+
+def _law_angle_step(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    sc = ctx.sc
+    return np.full_like(t, sc.target), np.where(t < sc.t_step, sc.initial_current, np.nan)
+
+
+def _law_current_step(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    sc = ctx.sc
+    return np.full_like(t, np.nan), np.where(t < sc.t_step, sc.initial_current, float(sc.current or 0.0))
+
+
+def _law_profile_current(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    assert ctx.sc.profile is not None
+    return np.full_like(t, np.nan), _profile_value(ctx.sc.profile, t)
+
+
+def _law_profile_setpoint(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    assert ctx.sc.profile is not None
+    return _profile_value(ctx.sc.profile, t), np.full_like(t, np.nan)
+
+
+_LAWS: dict[int, Callable[[np.ndarray, Context], tuple[Any, Any]]] = {
+    kinds.LAW_FEEDFORWARD_STEP: _law_feedforward_step,
+    kinds.LAW_ANGLE_STEP: _law_angle_step,
+    kinds.LAW_CURRENT_STEP: _law_current_step,
+    kinds.LAW_PROFILE_CURRENT: _law_profile_current,
+    kinds.LAW_PROFILE_SETPOINT: _law_profile_setpoint,
+}
+if set(_LAWS) != set(range(len(kinds.LAWS))):
+    raise RuntimeError("model.system._LAWS must implement every law of model.kinds.LAWS")
+
+
+def _pid(sp: Any, x: Any, ctx: Context) -> tuple[Any, Any]:
+    """The closed-loop current and the integrator rate (clamping anti-windup)."""
+    p, c = ctx.p, ctx.sc.controller
     y, v, xi = x[1], x[2], x[3]
     theta = ctx.theta(y)
     e = sp - theta
-    c = sc.controller
     ff = ctx.feedforward(sp) if c.feedforward else 0.0
     u = ff + c.kp * e + c.ki * xi - c.kd * v / dy_dtheta(theta, p)
     i = np.clip(u, 0.0, p.i_max)
     windup = ((u >= p.i_max) & (e > 0)) | ((u <= 0.0) & (e < 0))
-    dxi = np.where(windup | (c.ki == 0.0), 0.0, e)
-    if sc.kind == "angle_step":
-        i = np.where(before, sc.initial_current, i)
-        dxi = np.where(before, 0.0, dxi)
-    return i, sp, dxi
+    return i, np.where(windup | (c.ki == 0.0), 0.0, e)
+
+
+def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
+    """Commanded current (A), setpoint (rad) and integrator rate at time(s) t and state(s) x.
+
+    Vectorised: t of shape (n,) with x of shape (5, n) evaluates a whole run at once.
+    The scenario's law (:data:`model.kinds.LAWS`) gives the setpoint and the current where it
+    sets it; closed loop, elsewhere ``i = clip(i_ff(sp) + kp e + ki xi - kd dtheta/dt, 0, i_max)``,
+    e = sp - theta, the integrator stopped while the current saturates in the direction of the
+    error (clamping anti-windup) and where the law sets the current.
+    """
+    t = np.asarray(t, dtype=float)
+    law = ctx.sc.law
+    sp, i_set = _LAWS[law.number](t, ctx)
+    if not law.closed_loop:
+        return i_set, sp, np.zeros_like(t)
+    i, dxi = _pid(sp, x, ctx)
+    held = ~np.isnan(i_set)
+    return np.where(held, i_set, i), sp, np.where(held, 0.0, dxi)
 
 
 def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
@@ -272,7 +306,9 @@ def time_grid(t_end: float, n_points: int | None = None, dt: float | None = None
     return grid
 
 
-_METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": DOP853}
+_METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": DOP853}  # scipy's
+if {*_METHODS, COMPILED_METHOD} != set(get_args(SolverMethod)):
+    raise RuntimeError("model.system._METHODS and model.scenario.SolverMethod list different methods")
 CHUNK_SAMPLES = 50  # samples per yielded chunk (a chunk also ends at the end of the run)
 
 
@@ -443,7 +479,7 @@ def integrate_iter_compiled(
             X = X.copy()
             X[1] = np.clip(X[1], 0.0, ctx.stroke)
             yield t, X
-    stats.update(run.stats(), method="Rodas4")
+    stats.update(run.stats(), method=COMPILED_METHOD)
 
 
 def advance(
@@ -560,7 +596,7 @@ class Simulation:
         self.stats: dict[str, Any] = {}
         self._t: list[np.ndarray] = []
         self._x: list[np.ndarray] = []
-        self._compiled = self.scenario.solver.method == "Rodas4"
+        self._compiled = self.scenario.solver.method == COMPILED_METHOD
         self._started = False
         self._iter = self._raw(CHUNK_SAMPLES)
 

@@ -9,7 +9,7 @@ import argparse
 import json
 import os
 import sys
-from typing import Any
+from typing import Any, get_args
 
 from pydantic import ValidationError
 
@@ -162,23 +162,22 @@ def _common(sp: argparse.ArgumentParser) -> None:
 
 
 def _scenario_args(sp: argparse.ArgumentParser) -> None:
-    sp.add_argument(
-        "--scenario",
-        default="feedforward_step",
-        choices=["feedforward_step", "angle_step", "current_step", "profile"],
-    )
+    from model.kinds import ScenarioKind
+    from model.scenario import SolverMethod, StartKind
+
+    sp.add_argument("--scenario", default="feedforward_step", choices=get_args(ScenarioKind))
     sp.add_argument("--target", help="target opening, e.g. 80deg")
     sp.add_argument("--current", help="current of a current_step, e.g. 18mA")
     sp.add_argument("--initial-current", dest="initial_current", help="current before the step")
     sp.add_argument("--t-step", dest="t_step", help="time of the step (s)")
     sp.add_argument("--t-end", dest="t_end", help="duration (s), default 3")
-    sp.add_argument("--start", choices=["unpressurised", "equilibrium"])
+    sp.add_argument("--start", choices=get_args(StartKind))
     sp.add_argument("--kp", help="proportional gain, e.g. 2mA/deg")
     sp.add_argument("--ki", help="integral gain, e.g. '1 mA/(deg*s)'")
     sp.add_argument("--kd", help="derivative gain, e.g. '0.115 mA*s/deg'")
     sp.add_argument(
         "--method",
-        choices=["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"],
+        choices=get_args(SolverMethod),
         help="integrator (default Rodas4, the compiled path; the others are scipy's)",
     )
     sp.add_argument(
@@ -189,6 +188,8 @@ def _scenario_args(sp: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from model.static import CurveName
+
     ap = argparse.ArgumentParser(prog="apu-servo", description="APU pneumatic servo valve simulator")
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -206,7 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_simulate)
 
     sp = sub.add_parser("static", help="a static curve")
-    sp.add_argument("curve", choices=["torque_motor", "flapper", "actuator", "chain", "n_family"])
+    sp.add_argument("curve", choices=get_args(CurveName))
     _common(sp)
     sp.add_argument("--format", choices=["json", "csv"], default="json")
     sp.set_defaults(func=cmd_static)
