@@ -42,7 +42,15 @@ HERE = Path(__file__).resolve().parent
 
 # every module of model/ that a compiled function takes code or values from (this one included:
 # it decides where the cache lives)
-SOURCES = ("_jit.py", "compiled.py", "kinds.py")
+SOURCES = (
+    "_jit.py",
+    "compiled.py",
+    "kinds.py",
+    "hybrid.py",
+    "flow.py",  # PR_LAMINAR, P_FLOOR
+    "aero.py",  # RAD2DEG
+    "linkage.py",  # ROOT_FLOOR
+)
 
 
 def cache_key(texts: Iterable[bytes]) -> str:

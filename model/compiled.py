@@ -56,6 +56,9 @@ import numpy as np
 from pydantic import BaseModel
 
 from ._jit import jit
+from .aero import RAD2DEG
+from .flow import P_FLOOR, PR_LAMINAR
+from .hybrid import EVENT_NAMES, EVENT_TOL, FREE, HIGH, LOW, MAX_SEGMENTS, MAX_STALLS, STALL_TIME
 from .kinds import (
     LAW_ANGLE_STEP,
     LAW_CURRENT_STEP,
@@ -65,6 +68,7 @@ from .kinds import (
     SHAPE_SINE,
     SHAPES,
 )
+from .linkage import ROOT_FLOOR
 from .params import ServoParams
 
 
@@ -225,10 +229,6 @@ _NOT_PACKED = {
 }
 N_P = _T.close(ServoParams, _NOT_PACKED)
 
-FREE, LOW, HIGH = 0, 1, 2
-RAD2DEG = 180.0 / math.pi
-PR_LAMINAR = 0.999  # as model.flow.PR_LAMINAR
-
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------
 @jit(inline="always")
@@ -270,8 +270,8 @@ def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
         pu, pd, tu, sgn, au, ad = pa, pb, ta, 1.0, apa, apb
     else:
         pu, pd, tu, sgn, au, ad = pb, pa, tb, -1.0, apb, apa
-    r = pd / max(pu, 1e-12)
-    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= 1e-12) else -1.0
+    r = pd / max(pu, P_FLOOR)
+    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= P_FLOOR) else -1.0
     return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc, a))
 
 
@@ -337,7 +337,7 @@ def dy_dtheta(theta, P):
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
     e = P[I_E]  # l2 sin(b0) - l1 sin(g0), the pin's lateral offset (pack_params)
     h = e - l2 * math.sin(theta + b0)
-    root = math.sqrt(max(l1**2 - h**2, 1e-30))
+    root = math.sqrt(max(l1**2 - h**2, ROOT_FLOOR))
     return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
 
 
@@ -721,7 +721,7 @@ def integrate_chunk(
             # a segment starts at t: its first sample, the chatter guard
             J[J_NEWSEG] = 0
             J[J_SEG] += 1
-            if J[J_SEG] > 2000 or J[J_STALL] > 50:
+            if J[J_SEG] > MAX_SEGMENTS or J[J_STALL] > MAX_STALLS:
                 J[J_STATUS] = ST_CHATTER
                 return
             while J[J_K] < n_eval and t_eval[J[J_K]] <= t:
@@ -865,7 +865,7 @@ def integrate_chunk(
                 a, b = 0.0, 1.0
                 ga = g0
                 for _ in range(200):
-                    if (b - a) * h <= 1e-12:
+                    if (b - a) * h <= EVENT_TOL:
                         break
                     m = 0.5 * (a + b)
                     _dense(m, xo, dd1, dd2, dd3, xi)
@@ -899,7 +899,7 @@ def integrate_chunk(
         # a terminal event: reset the state, switch the mode, start a new segment
         xe = xi
         _dense((hit_t - t) / h, xo, dd1, dd2, dd3, xe)
-        if hit_t - S[S_SEG0] < 1e-9:
+        if hit_t - S[S_SEG0] < STALL_TIME:
             J[J_STALL] += 1
         else:
             J[J_STALL] = 0
@@ -927,7 +927,6 @@ def integrate_chunk(
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------
-EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open stop")
 _EMPTY = np.zeros(1)
 
 

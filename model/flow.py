@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     from .params import ServoParams
 
 PR_LAMINAR = 0.999  # pressure ratio above which the flow function is continued linearly
+P_FLOOR = 1e-12  # Pa, the smallest upstream pressure a ratio is taken of
 
 
 def critical_ratio(k: float) -> float:
@@ -60,7 +61,7 @@ def orifice_flow(area: Any, cd: float, pa: Any, ta: Any, pb: Any, tb: Any, k: fl
     pu = np.where(forward, pa, pb)
     pd = np.where(forward, pb, pa)
     tu = np.where(forward, ta, tb)
-    r = pd / np.maximum(pu, 1e-12)
+    r = pd / np.maximum(pu, P_FLOOR)
     q = cd * area * pu / np.sqrt(R * tu) * flow_function(r, k)
     return np.where(forward, q, -q)
 

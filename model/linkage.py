@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from .params import ServoParams
 
 ArrayLike = Any
+ROOT_FLOOR = 1e-30  # m^2, dy/dtheta's square root is taken of at least this (a locking rod)
 
 
 def _pin_x(theta: ArrayLike, l1: float, l2: float, b0: float, g0: float) -> Any:
@@ -55,7 +56,7 @@ def dy_dtheta(theta: ArrayLike, p: ServoParams) -> Any:
     """
     e = p.l2 * np.sin(p.b0) - p.l1 * np.sin(p.g0)
     h = e - p.l2 * np.sin(theta + p.b0)
-    root = np.sqrt(np.maximum(p.l1**2 - h**2, 1e-30))
+    root = np.sqrt(np.maximum(p.l1**2 - h**2, ROOT_FLOOR))
     return p.l2 * np.sin(theta + p.b0) - h * p.l2 * np.cos(theta + p.b0) / root
 
 

@@ -34,6 +34,7 @@ from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import load_force, load_torque
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
+from .hybrid import EVENT_NAMES, EVENT_TOL, FREE, HIGH, LOW, MAX_SEGMENTS, MAX_STALLS, STALL_TIME
 from .linkage import check_assembly, dy_dtheta, y_of_theta
 from .metrics import step_metrics
 from .params import ServoParams
@@ -42,7 +43,6 @@ from .scenario import COMPILED_METHOD, Profile, Scenario, SolverMethod
 from .torque_motor import armature_rate, current_for_gap, gap
 
 STATES = ("p2", "y", "v", "xi", "i")
-FREE, LOW, HIGH = 0, 1, 2
 _N_TABLE = 2001
 
 
@@ -363,7 +363,7 @@ def integrate_iter(
 
     while t0 < t_end:
         segments += 1
-        if segments > 2000 or stalls > 50:
+        if segments > MAX_SEGMENTS or stalls > MAX_STALLS:
             raise ModelError(
                 "the piston chatters on an end stop (too many contacts); tighten the solver "
                 "tolerances or change the friction"
@@ -398,7 +398,9 @@ def integrate_iter(
                     if g[j] == 0.0:
                         roots.append((t_old, j))
                     else:
-                        tr = brentq(lambda tt, _e=e, _d=dense: _e(tt, _d(tt)), t_old, solver.t, xtol=1e-12)
+                        tr = brentq(
+                            lambda tt, _e=e, _d=dense: _e(tt, _d(tt)), t_old, solver.t, xtol=EVENT_TOL
+                        )
                         roots.append((tr, j))
             g = g_new
             if roots:
@@ -414,14 +416,14 @@ def integrate_iter(
             break
         te, which = hit
         xe = np.asarray(dense(te), dtype=float).copy()
-        stalls = stalls + 1 if te - t0 < 1e-9 else 0
+        stalls = stalls + 1 if te - t0 < STALL_TIME else 0
         if mode == FREE:
             xe[1] = 0.0 if which == 0 else ctx.stroke
             xe[2] = 0.0
             mode = _mode_at_rest(xe, ctx)
-            events.append({"t": te, "event": "closed stop" if which == 0 else "open stop"})
+            events.append({"t": te, "event": EVENT_NAMES[which]})
         else:
-            events.append({"t": te, "event": "leaves closed stop" if mode == LOW else "leaves open stop"})
+            events.append({"t": te, "event": EVENT_NAMES[2 if mode == LOW else 3]})
             mode = FREE
         t0, x = te, xe
     chunk = flush(force=True)

@@ -55,3 +55,16 @@ def test_pack_params_fills_fields_and_derived_slots(p):
     assert P[C.I_KINV] == 1.0 / p.k
     assert P[C.I_P1K] == p.p1 ** (1.0 / p.k) and P[C.I_P0K] == p.p0 ** (1.0 / p.k)
     assert P[C.I_E] == p.l2 * math.sin(p.b0) - p.l1 * math.sin(p.g0)
+
+
+def test_shared_constants_have_one_home():
+    from model import aero, flow, hybrid, kinds, linkage, system
+
+    assert C.PR_LAMINAR is flow.PR_LAMINAR and C.P_FLOOR is flow.P_FLOOR
+    assert C.RAD2DEG is aero.RAD2DEG and C.ROOT_FLOOR is linkage.ROOT_FLOOR
+    assert (
+        (C.FREE, C.LOW, C.HIGH)
+        == (system.FREE, system.LOW, system.HIGH)
+        == (hybrid.FREE, hybrid.LOW, hybrid.HIGH)
+    )
+    assert C.SHAPES is kinds.SHAPES and C.LAW_ANGLE_STEP is kinds.LAW_ANGLE_STEP
