@@ -1,4 +1,4 @@
-"""numba's on-disk cache, keyed on every source the compiled path is built from.
+"""How the compiled path is compiled: numba's cache keyed on all its sources, no reference counts.
 
 ``njit(cache=True)`` keys a function's cache on its own source file only (its path, modification
 time and size). Whatever the function takes from *other* modules, compiled functions it calls or
@@ -24,6 +24,14 @@ function is decorated (the locator is chosen then), so pointing it there and bac
 decoration affects these functions only. ``tests/test_jit_cache.py`` checks that every module a
 compiled function reads from is listed here, and that the directory follows the sources and
 ``NUMBA_CACHE_DIR``.
+
+No reference counting. The functions are compiled with ``_nrt=False`` (numba's runtime off):
+they allocate nothing (their callers pass every array, :func:`model.rodas4.workspace`), and no
+array handed from one compiled function to another then costs an atomic increment and decrement
+of its reference count. With the runtime on, those pairs around every inlined helper that takes
+an array could not be pruned where the helper branches, and took a third of a run. The option is
+numba's internal one (``_nrt``, used by its own test suite); should a numba release drop it,
+:data:`NRT` falls back to the runtime being on, which is slower but gives the same numbers.
 """
 
 from __future__ import annotations
@@ -45,6 +53,7 @@ HERE = Path(__file__).resolve().parent
 SOURCES = (
     "_jit.py",
     "compiled.py",
+    "rodas4.py",
     "kinds.py",
     "hybrid.py",
     "flow.py",  # PR_LAMINAR, P_FLOOR
@@ -84,6 +93,17 @@ def cache_base() -> str:
     return AppDirs(appname="numba", appauthor=False).user_cache_dir
 
 
+def _nrt_option() -> bool:
+    """False (the runtime off) where this numba knows the option, else True."""
+    try:
+        from numba.core.options import DefaultOptions
+    except ImportError:  # pragma: no cover
+        return True
+    return not hasattr(DefaultOptions, "_nrt")
+
+
+NRT = _nrt_option()
+
 KEY = cache_key((HERE / name).read_bytes() for name in SOURCES)
 CACHE_DIR = os.path.join(cache_base(), f"apu-servo-{KEY}")
 
@@ -95,7 +115,7 @@ def jit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
         saved = getattr(config, "CACHE_DIR")  # noqa: B009 (numba sets its config names at run time)
         setattr(config, "CACHE_DIR", CACHE_DIR)  # noqa: B010
         try:
-            return njit(cache=True, **options)(func)
+            return njit(cache=True, _nrt=NRT, **options)(func)  # type: ignore[call-overload]
         finally:
             setattr(config, "CACHE_DIR", saved)  # noqa: B010
 

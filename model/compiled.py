@@ -9,17 +9,15 @@ parameter vector ``P`` (indices ``I_*``), one twin per component function, named
 tested against it function by function (``tests/test_fast_accuracy.py``). Change the physics in
 its module first, then here; the tests fail until both agree.
 
-The integrator
---------------
-RODAS4 (Hairer & Wanner, *Solving ODEs II*, section IV.7): a 6-stage, L-stable, stiffly accurate
-Rosenbrock method of order 4 with an embedded order-3 solution for the error and an order-3 dense
-output. It needs one Jacobian (finite differences) and one 5x5 LU per step and no Newton
-iteration, which suits this small, stiff system (the smoothed Coulomb friction gives a pole near
--5e3 1/s). The hybrid logic is the one of :mod:`model.system`: off the stops the full Eq. 9 and a
-terminal event at y = 0 or y = stroke (inelastic impact), on a stop the mechanics frozen until the
-net force exceeds the static friction; events are located on the dense output to 1e-12 s. A run
-can stop after a number of output samples and resume from its saved state exactly as if it had
-not stopped, so chunked streams equal whole runs.
+The hybrid driver
+-----------------
+:func:`integrate_chunk` steps the integrator of :mod:`model.rodas4` (RODAS4, the method alone)
+over :func:`rhs_into` and keeps the hybrid logic of :mod:`model.system`: off the stops the full
+Eq. 9 and a terminal event at y = 0 or y = stroke (inelastic impact), on a stop the mechanics
+frozen until the net force exceeds the static friction; events are located on the step's dense
+output to :data:`model.hybrid.EVENT_TOL`. A run can stop after a number of output samples and
+resume from its saved state exactly as if it had not stopped, so chunked streams equal whole
+runs. The segments, the events and the samples are here and nowhere else on this path.
 
 The parameter vector
 --------------------
@@ -34,12 +32,15 @@ Everything is cached on disk (:func:`model._jit.jit`, ``njit(cache=True)`` with 
 all the compiled path's sources, see :mod:`model._jit`): the first import after a change
 compiles (tens of seconds), later processes load the machine code.
 
-Calls between compiled functions cost: each array argument travels as a struct of seven words
-with an atomic reference count taken and dropped around the call, and LLVM cannot optimise
-across it. So the small functions are ``inline="always"`` (numba copies them into their
-callers: the components and the LU, about 20 % of a run) and ``rhs_into`` is ``forceinline``
-(LLVM inlines it into the integrator's four places: the Jacobian, the time derivative and the
-stage loop, another 10 %); the stages are one loop over the coefficient tables so that the
+Speed. Everything runs without numba's reference counting (``_nrt=False``, see
+:mod:`model._jit`): the compiled path allocates nothing, its callers (:class:`CompiledRun`,
+:func:`model.system.series_compiled`) pass every array it works in. With reference counting each
+array handed to a helper took an atomic increment and decrement that LLVM cannot remove around
+branches, and those barriers were a third of a run; without it a helper costs nothing, so the
+integrator and the driver can be split into functions. The small functions are
+``inline="always"`` (numba copies them into their callers) and ``rhs_into`` is ``forceinline``
+(LLVM inlines it into the integrator's four places: the value, the Jacobian, the time
+derivative and the stage loop); the stages are one loop over the coefficient tables so that the
 right-hand side appears once there. ``series_into`` and ``static_pressure`` stay plain entry
 points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages, compiled
 seven times longer for the same speed.
@@ -70,6 +71,22 @@ from .kinds import (
 )
 from .linkage import ROOT_FLOOR
 from .params import ServoParams
+from .rodas4 import (
+    J_NFEV,
+    J_NREJ,
+    J_NSTEP,
+    S_H,
+    STEP_OK,
+    STEP_TOO_SMALL,
+    XI,
+    XN,
+    dense,
+    restart,
+    workspace,
+)
+from .rodas4 import N_J as N_J_RODAS
+from .rodas4 import N_S as N_S_RODAS
+from .rodas4 import step as rodas_step
 
 
 # --- the parameter vector P: one table -----------------------------------------------------------
@@ -475,9 +492,9 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
 
 
 @jit()
-def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
-    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint."""
-    x = np.empty(5)
+def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, x, out):
+    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint
+    (``x``: a work array of 5)."""
     tau = P[I_TAUTM]
     for k in range(t.shape[0]):
         for i in range(5):
@@ -543,387 +560,213 @@ def derive_into(P):
     P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
 
 
-# --- RODAS4 coefficients (Hairer & Wanner, Solving ODEs II, IV.7; "RODAS4" set) -------------------
-GAMMA = 0.25
-C2, C3, C4 = 0.386, 0.21, 0.63
-D1, D2, D3, D4 = 0.25, -0.1043, 0.1035, -0.03620000000000023
-A21 = 1.544
-A31, A32 = 0.9466785280815826, 0.2557011698983284
-A41, A42, A43 = 3.314825187068521, 2.896124015972201, 0.9986419139977817
-A51, A52, A53, A54 = 1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950
-C21 = -5.6688
-C31, C32 = -2.430093356833875, -0.2063599157091915
-C41, C42, C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
-C51, C52, C53, C54 = 7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160
-C61, C62, C63, C64, C65 = (
-    8.083246795921522,
-    -7.981132988064893,
-    -31.52159432874371,
-    16.31930543123136,
-    -6.058818238834054,
+# --- the hybrid driver ----------------------------------------------------------------------------
+# the run's state: the integrator's slots first (model.rodas4), then the driver's
+S_T, S_TEND, S_RTOL, S_HMAX, S_SEG0, N_S = range(N_S_RODAS, N_S_RODAS + 6)
+J_MODE, J_K, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_WRITTEN, J_ATTEMPTS, N_J = range(
+    N_J_RODAS, N_J_RODAS + 10
 )
-DD21, DD22, DD23, DD24, DD25 = (
-    10.12623508344586,
-    -7.487995877610167,
-    -34.80091861555747,
-    -7.992771707568823,
-    1.025137723295662,
-)
-DD31, DD32, DD33, DD34, DD35 = (
-    -0.6762803392801253,
-    6.087714651680015,
-    16.43084320892478,
-    24.76722511418386,
-    -6.594389125716872,
-)
-# the same coefficients as stage tables (row s: stage s + 1): the argument x + sum A[s, m] k_m,
-# the increment terms sum G[s, m] k_m / h, the time t + C[s] h, the time-derivative term D[s] h
-STAGE_A = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0, 0.0],
-        [A21, 0.0, 0.0, 0.0, 0.0],
-        [A31, A32, 0.0, 0.0, 0.0],
-        [A41, A42, A43, 0.0, 0.0],
-        [A51, A52, A53, A54, 0.0],
-        [A51, A52, A53, A54, 1.0],
-    ]
-)
-STAGE_G = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0, 0.0],
-        [C21, 0.0, 0.0, 0.0, 0.0],
-        [C31, C32, 0.0, 0.0, 0.0],
-        [C41, C42, C43, 0.0, 0.0],
-        [C51, C52, C53, C54, 0.0],
-        [C61, C62, C63, C64, C65],
-    ]
-)
-STAGE_C = np.array([0.0, C2, C3, C4, 1.0, 1.0])
-STAGE_D = np.array([D1, D2, D3, D4, 0.0, 0.0])
-SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
-
-
-@jit(inline="always")
-def _lu(a, piv):
-    """In-place LU with partial pivoting of a small dense matrix; False if singular."""
-    n = a.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(a[k, k])
-        for r in range(k + 1, n):
-            if abs(a[r, k]) > big:
-                big = abs(a[r, k])
-                p = r
-        piv[k] = p
-        if big == 0.0:
-            return False
-        if p != k:
-            for c in range(n):
-                a[k, c], a[p, c] = a[p, c], a[k, c]
-        inv = 1.0 / a[k, k]
-        for r in range(k + 1, n):
-            a[r, k] *= inv
-            f = a[r, k]
-            if f != 0.0:
-                for c in range(k + 1, n):
-                    a[r, c] -= f * a[k, c]
-    return True
-
-
-@jit(inline="always")
-def _lu_solve(a, piv, b):
-    n = a.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            b[k], b[p] = b[p], b[k]
-    for r in range(1, n):
-        s = b[r]
-        for c in range(r):
-            s -= a[r, c] * b[c]
-        b[r] = s
-    for r in range(n - 1, -1, -1):
-        s = b[r]
-        for c in range(r + 1, n):
-            s -= a[r, c] * b[c]
-        b[r] = s / a[r, r]
-
-
-@jit(inline="always")
-def _dense(s, y0, d1, d2, d3, out):
-    """RODAS dense output: y0 + s (d1 + (1 - s) (d2 + s d3)), s in [0, 1]."""
-    for i in range(y0.shape[0]):
-        out[i] = y0[i] + s * (d1[i] + (1.0 - s) * (d2[i] + s * d3[i]))
-
-
-# integrator state vector (floats) indices
-S_T, S_H, S_HACC, S_ERRACC, S_TEND, S_RTOL, S_HMAX, S_SEG0, N_S = range(9)
-# integer state indices
-J_MODE, J_K, J_NACC, J_NREJ, J_NFEV, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_NSTEP, N_J = range(12)
 ST_RUNNING, ST_DONE, ST_CHUNK, ST_FAILED, ST_CHATTER, ST_MAXSTEPS = range(6)
 MAX_EVENTS = 2000
 
 
+@jit(inline="always")
+def _mode_rhs(t, x, data, out):
+    """The right-hand side in the segment's mode, as :func:`model.rodas4.step` calls it."""
+    J, P, th_grid, y_grid, iff_grid, times, values = data
+    rhs_into(t, x, J[J_MODE], P, th_grid, y_grid, iff_grid, times, values, out)
+
+
+@jit(inline="always")
+def _put(X_out, k, x):
+    """Sample k of the output: the state x."""
+    for i in range(x.shape[0]):
+        X_out[i, k] = x[i]
+
+
+@jit(inline="always")
+def _put_state(x, xn):
+    for i in range(x.shape[0]):
+        x[i] = xn[i]
+
+
+@jit(inline="always")
+def _zero_columns(J, P, skip):
+    """The Jacobian columns that are exactly zero, or multiply stage increments that are."""
+    frozen = J[J_MODE] != FREE
+    skip[0] = False
+    skip[1] = frozen
+    skip[2] = frozen
+    skip[3] = P[I_KI] == 0.0
+    skip[4] = P[I_TAUTM] <= 0.0
+
+
+@jit(inline="always")
+def _start_segment(S, J, x, t_eval, X_out):
+    """A segment starts at S_T: its first samples, and the chatter guard (False: it chatters)."""
+    J[J_NEWSEG] = 0
+    J[J_SEG] += 1
+    if J[J_SEG] > MAX_SEGMENTS or J[J_STALL] > MAX_STALLS:
+        return False
+    t = S[S_T]
+    while J[J_K] < t_eval.shape[0] and t_eval[J[J_K]] <= t:
+        _put(X_out, J[J_K], x)
+        J[J_K] += 1
+        J[J_WRITTEN] += 1
+    return True
+
+
+@jit(inline="always")
+def _stop_status(S, J, max_samples, max_steps):
+    """Why the chunk stops before the next step (ST_RUNNING: it does not)."""
+    if S[S_T] >= S[S_TEND]:
+        return ST_DONE
+    if J[J_WRITTEN] >= max_samples:
+        return ST_CHUNK
+    if J[J_ATTEMPTS] >= max_steps:
+        return ST_MAXSTEPS
+    return ST_RUNNING
+
+
+@jit(inline="always")
+def _step_to_try(S, P):
+    """The next step, within the run and landing on the step time (the command jumps there)."""
+    t = S[S_T]
+    h = min(S[S_H], S[S_HMAX], S[S_TEND] - t)
+    t_step = P[I_TSTEP]
+    if t < t_step < t + h:
+        h = t_step - t
+    return h
+
+
+@jit(inline="always")
+def _locate(j, t, h, g0, mode, P, th_grid, y_grid, W):
+    """Event j's time in the step (t, t + h), by bisection on the dense output."""
+    xi = W[XI]
+    a, b = 0.0, 1.0
+    ga = g0
+    for _ in range(200):
+        if (b - a) * h <= EVENT_TOL:
+            break
+        m = 0.5 * (a + b)
+        dense(m, W, xi)
+        gm = event_value(j, xi, mode, P, th_grid, y_grid)
+        if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
+            a, ga = m, gm
+        else:
+            b = m
+    return t + b * h
+
+
+@jit(inline="always")
+def _first_event(t, h, mode, x, P, th_grid, y_grid, W):
+    """The first event of the step from (t, x) to W[XN]: (time, j), j = -1 for none."""
+    n_events = 2 if mode == FREE else 1
+    hit_t = math.inf
+    hit_j = -1
+    for j in range(n_events):
+        direction = -1 if (mode == FREE and j == 0) else 1
+        g0 = event_value(j, x, mode, P, th_grid, y_grid)
+        g1 = event_value(j, W[XN], mode, P, th_grid, y_grid)
+        if not _crossed(g0, g1, direction):
+            continue
+        tr = t if g0 == 0.0 else _locate(j, t, h, g0, mode, P, th_grid, y_grid, W)
+        if tr < hit_t:
+            hit_t = tr
+            hit_j = j
+    return hit_t, hit_j
+
+
+@jit(inline="always")
+def _write_samples(J, t, h, t_stop, exact, t_eval, X_out, W):
+    """The output samples of the step up to t_stop (inclusive), from its dense output (or its
+    end point where ``exact``)."""
+    t_new = t + h
+    xi = W[XI]
+    while J[J_K] < t_eval.shape[0] and t_eval[J[J_K]] <= t_stop:
+        tk = t_eval[J[J_K]]
+        if exact and tk == t_new:
+            _put(X_out, J[J_K], W[XN])
+        else:
+            dense((tk - t) / h, W, xi)
+            _put(X_out, J[J_K], xi)
+        J[J_K] += 1
+        J[J_WRITTEN] += 1
+
+
+@jit(inline="always")
+def _terminal_event(S, J, x, hit_t, hit_j, t, h, P, th_grid, y_grid, W, ev_t, ev_kind):
+    """Reset the state at the event, switch the mode, log the event, start a new segment."""
+    xe = W[XI]
+    dense((hit_t - t) / h, W, xe)
+    J[J_STALL] = J[J_STALL] + 1 if hit_t - S[S_SEG0] < STALL_TIME else 0
+    mode = J[J_MODE]
+    if mode == FREE:
+        xe[1] = 0.0 if hit_j == 0 else P[I_STROKE]
+        xe[2] = 0.0
+        new_mode = mode_at_rest(xe, P, th_grid, y_grid)
+        kind = 0 if hit_j == 0 else 1
+    else:
+        new_mode = FREE
+        kind = 2 if mode == LOW else 3
+    nev = J[J_NEV]
+    if nev < ev_t.shape[0]:
+        ev_t[nev] = hit_t
+        ev_kind[nev] = kind
+    J[J_NEV] = nev + 1
+    J[J_MODE] = new_mode
+    S[S_T] = hit_t
+    S[S_SEG0] = hit_t
+    for i in range(x.shape[0]):
+        x[i] = xe[i]
+    J[J_NEWSEG] = 1
+    restart(S, J, h)
+
+
 @jit()
 def integrate_chunk(
-    S,
-    J,
-    x,
-    atol,
-    t_eval,
-    X_out,
-    ev_t,
-    ev_kind,
-    P,
-    th_grid,
-    y_grid,
-    iff_grid,
-    times,
-    values,
-    max_samples,
-    max_steps,
-):
+    S, J, x, atol, t_eval, X_out, ev_t, ev_kind, P, th_grid, y_grid, iff_grid, times, values, W, piv, skip,
+    max_samples, max_steps,
+):  # fmt: skip
     """Advance the hybrid integration, writing samples of ``t_eval`` into ``X_out`` (5, n).
 
     Stops at the end of the run, or once ``max_samples`` new samples are written (after a whole
     step, so that resuming from ``S``, ``J``, ``x`` continues the same steps). Events are logged
-    into ``ev_t`` / ``ev_kind`` (0 closed stop, 1 open stop, 2 leaves closed stop, 3 leaves open
-    stop). Returns the status in ``J[J_STATUS]``.
+    into ``ev_t`` / ``ev_kind`` (indices into :data:`model.hybrid.EVENT_NAMES`). ``W``, ``piv``,
+    ``skip`` are the integrator's work arrays (:func:`model.rodas4.workspace`). Returns the
+    status in ``J[J_STATUS]``.
     """
-    n = 5
-    n_eval = t_eval.shape[0]
-    f0 = np.empty(n)
-    f1 = np.empty(n)
-    ft = np.empty(n)
-    fx = np.zeros(n)
-    xn = np.empty(n)
-    dd1 = np.empty(n)
-    dd2 = np.empty(n)
-    dd3 = np.empty(n)
-    xi = np.empty(n)
-    xo = np.empty(n)
-    jac = np.empty((n, n))
-    K = np.empty((6, n))
-    E = np.empty((n, n))
-    piv = np.empty(n, dtype=np.int64)
-    t_end = S[S_TEND]
-    rtol = S[S_RTOL]
-    hmax = S[S_HMAX]
+    data = (J, P, th_grid, y_grid, iff_grid, times, values)
     time_dependent = P[I_TIMEDEP] > 0.5
-    t_step = P[I_TSTEP]
-    written = 0
-    steps = 0
     J[J_STATUS] = ST_RUNNING
+    J[J_WRITTEN] = 0
+    J[J_ATTEMPTS] = 0
     while True:
+        if J[J_NEWSEG] == 1 and not _start_segment(S, J, x, t_eval, X_out):
+            J[J_STATUS] = ST_CHATTER
+            return
+        status = _stop_status(S, J, max_samples, max_steps)
+        if status != ST_RUNNING:
+            J[J_STATUS] = status
+            return
         t = S[S_T]
-        mode = J[J_MODE]
-        if J[J_NEWSEG] == 1:
-            # a segment starts at t: its first sample, the chatter guard
-            J[J_NEWSEG] = 0
-            J[J_SEG] += 1
-            if J[J_SEG] > MAX_SEGMENTS or J[J_STALL] > MAX_STALLS:
-                J[J_STATUS] = ST_CHATTER
-                return
-            while J[J_K] < n_eval and t_eval[J[J_K]] <= t:
-                for i in range(n):
-                    X_out[i, J[J_K]] = x[i]
-                J[J_K] += 1
-                written += 1
-        if t >= t_end:
-            J[J_STATUS] = ST_DONE
+        _zero_columns(J, P, skip)
+        left = max_steps - J[J_ATTEMPTS]
+        outcome, h, made = rodas_step(
+            _mode_rhs, data, S, J, t, x, _step_to_try(S, P), atol, S[S_RTOL], skip, time_dependent, left,
+            W, piv,
+        )  # fmt: skip
+        J[J_ATTEMPTS] += made
+        if outcome != STEP_OK:
+            J[J_STATUS] = ST_FAILED if outcome == STEP_TOO_SMALL else ST_MAXSTEPS
             return
-        if written >= max_samples:
-            J[J_STATUS] = ST_CHUNK
-            return
-        if steps >= max_steps:
-            J[J_STATUS] = ST_MAXSTEPS
-            return
-        h = min(S[S_H], hmax, t_end - t)
-        # land on the step time: the command jumps there
-        if t < t_step < t + h:
-            h = t_step - t
-        # the Jacobian by forward differences (mode's right-hand side)
-        rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f0)
-        J[J_NFEV] += 1
-        for j in range(n):
-            # columns that are exactly zero, or multiply stage increments that are exactly zero
-            if (
-                (j == 3 and P[I_KI] == 0.0)
-                or (j == 4 and P[I_TAUTM] <= 0.0)
-                or (j in (1, 2) and mode != FREE)
-            ):
-                for i in range(n):
-                    jac[i, j] = 0.0
-                continue
-            J[J_NFEV] += 1
-            xj = x[j]
-            d = 1.4901161193847656e-08 * max(abs(xj), 1e3 * atol[j])
-            x[j] = xj + d
-            rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            x[j] = xj
-            for i in range(n):
-                jac[i, j] = (f1[i] - f0[i]) / d
-        if time_dependent:
-            dt = 1.4901161193847656e-08 * max(abs(t), 1e-3)
-            rhs_into(t + dt, x, mode, P, th_grid, y_grid, iff_grid, times, values, ft)
-            J[J_NFEV] += 1
-            for i in range(n):
-                fx[i] = (ft[i] - f0[i]) / dt
-        accepted = False
-        rejected = False
-        while not accepted:
-            steps += 1
-            if steps >= max_steps:
-                J[J_STATUS] = ST_MAXSTEPS
-                return
-            if h < 1e-14 * max(1.0, abs(t)):
-                J[J_STATUS] = ST_FAILED
-                return
-            fac = 1.0 / (h * GAMMA)
-            for i in range(n):
-                for j in range(n):
-                    E[i, j] = -jac[i, j]
-                E[i, i] += fac
-            if not _lu(E, piv):
-                h *= 0.5
-                continue
-            # the six stages; the sixth gives the solution, the fifth the embedded one
-            for s in range(6):
-                if s == 0:
-                    for i in range(n):
-                        K[0, i] = f0[i] + h * D1 * fx[i]
-                else:
-                    for i in range(n):
-                        acc = x[i]
-                        for m in range(s):
-                            acc += STAGE_A[s, m] * K[m, i]
-                        xn[i] = acc
-                    rhs_into(t + STAGE_C[s] * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-                    for i in range(n):
-                        acc = 0.0
-                        for m in range(s):
-                            acc += STAGE_G[s, m] * K[m, i]
-                        K[s, i] = f1[i] + acc / h + h * STAGE_D[s] * fx[i]
-                _lu_solve(E, piv, K[s])
-            J[J_NFEV] += 5
-            err = 0.0
-            finite = True
-            for i in range(n):
-                xn[i] += K[5, i]
-                sk = atol[i] + rtol * max(abs(x[i]), abs(xn[i]))
-                err += (K[5, i] / sk) ** 2
-                if not math.isfinite(xn[i]):
-                    finite = False
-            err = math.sqrt(err / n)
-            if not finite or not math.isfinite(err):
-                J[J_NREJ] += 1
-                h *= 0.25
-                continue
-            fac_new = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**0.25 / SAFE))
-            h_new = h / fac_new
-            if err <= 1.0:
-                accepted = True
-                if J[J_NACC] >= 1:
-                    facgus = (S[S_HACC] / h) * (err**2 / S[S_ERRACC]) ** 0.25 / SAFE
-                    facgus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, facgus))
-                    fac_new = max(fac_new, facgus)
-                    h_new = h / fac_new
-                if rejected:
-                    h_new = min(h_new, h)  # no growth right after a rejection (as RODAS does)
-                S[S_HACC] = h
-                S[S_ERRACC] = max(1e-2, err)
-                J[J_NACC] += 1
-                J[J_NSTEP] += 1
-            else:
-                rejected = True
-                J[J_NREJ] += 1
-                if J[J_NACC] == 0:
-                    h_new = 0.1 * h  # first step too large: cut hard
-                h = h_new
-        # accepted step t -> t + h: dense output coefficients
-        for i in range(n):
-            xo[i] = x[i]
-            dd1[i] = xn[i] - x[i]
-            dd2[i] = DD21 * K[0, i] + DD22 * K[1, i] + DD23 * K[2, i] + DD24 * K[3, i] + DD25 * K[4, i]
-            dd3[i] = DD31 * K[0, i] + DD32 * K[1, i] + DD33 * K[2, i] + DD34 * K[3, i] + DD35 * K[4, i]
-        t_new = t + h
-        S[S_H] = h_new
-        # events on this step
-        n_events = 2 if mode == FREE else 1
-        hit_t = math.inf
-        hit_j = -1
-        for j in range(n_events):
-            direction = -1 if (mode == FREE and j == 0) else 1
-            g0 = event_value(j, xo, mode, P, th_grid, y_grid)
-            g1 = event_value(j, xn, mode, P, th_grid, y_grid)
-            if not _crossed(g0, g1, direction):
-                continue
-            if g0 == 0.0:
-                tr = t
-            else:
-                # bisection on the dense output (the event functions are monotone enough here)
-                a, b = 0.0, 1.0
-                ga = g0
-                for _ in range(200):
-                    if (b - a) * h <= EVENT_TOL:
-                        break
-                    m = 0.5 * (a + b)
-                    _dense(m, xo, dd1, dd2, dd3, xi)
-                    gm = event_value(j, xi, mode, P, th_grid, y_grid)
-                    if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
-                        a, ga = m, gm
-                    else:
-                        b = m
-                tr = t + b * h
-            if tr < hit_t:
-                hit_t = tr
-                hit_j = j
-        t_stop = hit_t if hit_j >= 0 else t_new
-        # samples up to t_stop (inclusive)
-        while J[J_K] < n_eval and t_eval[J[J_K]] <= t_stop:
-            tk = t_eval[J[J_K]]
-            if hit_j < 0 and tk == t_new:
-                for i in range(n):
-                    X_out[i, J[J_K]] = xn[i]
-            else:
-                _dense((tk - t) / h, xo, dd1, dd2, dd3, xi)
-                for i in range(n):
-                    X_out[i, J[J_K]] = xi[i]
-            J[J_K] += 1
-            written += 1
+        hit_t, hit_j = _first_event(t, h, J[J_MODE], x, P, th_grid, y_grid, W)
+        _write_samples(J, t, h, hit_t if hit_j >= 0 else t + h, hit_j < 0, t_eval, X_out, W)
         if hit_j < 0:
-            S[S_T] = t_new
-            for i in range(n):
-                x[i] = xn[i]
-            continue
-        # a terminal event: reset the state, switch the mode, start a new segment
-        xe = xi
-        _dense((hit_t - t) / h, xo, dd1, dd2, dd3, xe)
-        if hit_t - S[S_SEG0] < STALL_TIME:
-            J[J_STALL] += 1
+            S[S_T] = t + h
+            _put_state(x, W[XN])
         else:
-            J[J_STALL] = 0
-        nev = J[J_NEV]
-        if mode == FREE:
-            xe[1] = 0.0 if hit_j == 0 else P[I_STROKE]
-            xe[2] = 0.0
-            new_mode = mode_at_rest(xe, P, th_grid, y_grid)
-            kind = 0 if hit_j == 0 else 1
-        else:
-            new_mode = FREE
-            kind = 2 if mode == LOW else 3
-        if nev < ev_t.shape[0]:
-            ev_t[nev] = hit_t
-            ev_kind[nev] = kind
-        J[J_NEV] = nev + 1
-        J[J_MODE] = new_mode
-        S[S_T] = hit_t
-        S[S_SEG0] = hit_t
-        for i in range(n):
-            x[i] = xe[i]
-        J[J_NEWSEG] = 1
-        J[J_NACC] = 0
-        S[S_H] = min(S[S_H], h)
+            _terminal_event(S, J, x, hit_t, hit_j, t, h, P, th_grid, y_grid, W, ev_t, ev_kind)
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------
@@ -992,6 +835,7 @@ class CompiledRun:
         self.J[J_NEWSEG] = 1
         self.ev_t = np.zeros(MAX_EVENTS)
         self.ev_kind = np.zeros(MAX_EVENTS, dtype=np.int64)
+        self.W, self.piv, self.skip = workspace(5)
         self.done = False
 
     @property
@@ -1002,7 +846,8 @@ class CompiledRun:
         k0 = int(self.J[J_K])
         integrate_chunk(
             self.S, self.J, self.x, self.atol, self.t_eval, self.X, self.ev_t, self.ev_kind,
-            self.P, self.th, self.yg, self.iff, self.times, self.values, max_samples, max_steps,
+            self.P, self.th, self.yg, self.iff, self.times, self.values, self.W, self.piv, self.skip,
+            max_samples, max_steps,
         )  # fmt: skip
         st = int(self.J[J_STATUS])
         self.done = st != ST_CHUNK

@@ -21,7 +21,7 @@ accuracy tests compare the two).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from typing import Any, get_args
@@ -310,6 +310,10 @@ _METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": 
 if {*_METHODS, COMPILED_METHOD} != set(get_args(SolverMethod)):
     raise RuntimeError("model.system._METHODS and model.scenario.SolverMethod list different methods")
 CHUNK_SAMPLES = 50  # samples per yielded chunk (a chunk also ends at the end of the run)
+_CHATTER = (
+    "the piston chatters on an end stop (too many contacts); tighten the solver tolerances or "
+    "change the friction"
+)
 
 
 def _crossed(g0: float, g1: float, direction: int) -> bool:
@@ -319,123 +323,272 @@ def _crossed(g0: float, g1: float, direction: int) -> bool:
     return up if direction > 0 else down
 
 
-def integrate_iter(
-    ctx: Context, t_eval: np.ndarray, events: list[dict[str, Any]], stats: dict[str, Any]
-) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Integrate the hybrid system, yielding ``(t, X)`` chunks of the output grid as the
-    integrator passes them (X has shape (5, n)). End-stop contacts and releases are appended to
-    ``events``, solver statistics to ``stats``.
+def _atol(ctx: Context) -> np.ndarray:
+    return np.array([ctx.sc.solver.atol[s] for s in STATES])
 
-    The integrator (scipy's LSODA by default) is stepped directly; samples come from its dense
-    output, events are located on it with Brent's method, so the samples do not depend on how
-    they are chunked.
+
+class ScipyRun:
+    """One hybrid integration on the scipy path (the reference), advanced chunk by chunk.
+
+    The segments, the events and the output samples of this path, and nowhere else: a scipy
+    integrator (``method``, default the scenario's) is stepped directly; samples come from its
+    dense output and events are located on it with Brent's method, so the samples do not depend
+    on how they are chunked. The interface is :class:`model.compiled.CompiledRun`'s:
+    ``advance(max_samples)`` returns the next samples ``(t, X)`` (at least ``max_samples`` of
+    them, after a whole step, or those up to the end), ``done``, ``x``, ``mode``, ``t``, ``h``,
+    ``events()`` and ``stats()``. Raises :class:`ModelError` when the integrator fails, the
+    piston chatters or the wall-time ``deadline`` (``time.monotonic()``) passes.
     """
-    sv = ctx.sc.solver
-    atol = np.array([sv.atol[s] for s in STATES])
-    x = initial_state(ctx)
-    mode = _mode_at_rest(x, ctx)
-    t0, t_end = 0.0, float(t_eval[-1])
-    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
-    nfev = segments = stalls = 0
-    k = 0  # next output sample
-    buf_t: list[float] = []
-    buf_x: list[np.ndarray] = []
 
-    def emit(upto: float, dense: Any, exact: tuple[float, np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        ctx: Context,
+        x0: np.ndarray,
+        mode0: int,
+        t_eval: np.ndarray,
+        t0: float = 0.0,
+        *,
+        method: str | None = None,
+        h: float | None = None,
+        deadline: float | None = None,
+    ) -> None:
+        self.ctx, self.t_eval, self.deadline = ctx, t_eval, deadline
+        self.method = ctx.sc.solver.method if method is None else method
+        self.x, self.mode, self.t, self.h = np.array(x0, dtype=float), mode0, t0, h
+        self._h0 = h if h is not None and h > 0 else None
+        self.k = 0  # next output sample
+        self.nfev = self.segments = self.stalls = 0
+        self._events: list[dict[str, Any]] = []
+        self._buf_t: list[float] = []
+        self._buf_x: list[np.ndarray] = []
+        self._steps = self._integrate()
+        self.done = False
+
+    def advance(self, max_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        while not self.done and len(self._buf_t) < max_samples:
+            self.done = next(self._steps, True) is True
+        t, X = np.array(self._buf_t), np.array(self._buf_x).T.reshape(len(STATES), -1)
+        self._buf_t.clear()
+        self._buf_x.clear()
+        return t, X
+
+    def events(self) -> list[dict[str, Any]]:
+        return self._events
+
+    def stats(self) -> dict[str, int]:
+        return {"nfev": int(self.nfev), "segments": self.segments}
+
+    def _emit(self, upto: float, dense: Any, exact: tuple[float, np.ndarray] | None = None) -> None:
         """Buffer the output samples up to ``upto`` from the dense output (or the exact state)."""
-        nonlocal k
-        while k < len(t_eval) and t_eval[k] <= upto:
-            tk = float(t_eval[k])
+        t_eval = self.t_eval
+        while self.k < len(t_eval) and t_eval[self.k] <= upto:
+            tk = float(t_eval[self.k])
             xk = exact[1] if exact is not None and (dense is None or tk == exact[0]) else dense(tk)
-            buf_t.append(tk)
-            buf_x.append(np.asarray(xk, dtype=float))
-            k += 1
+            self._buf_t.append(tk)
+            self._buf_x.append(np.asarray(xk, dtype=float))
+            self.k += 1
 
-    def flush(force: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
-        if buf_t and (force or len(buf_t) >= CHUNK_SAMPLES):
-            X = np.array(buf_x).T
-            X[1] = np.clip(X[1], 0.0, ctx.stroke)
-            out = (np.array(buf_t), X)
-            buf_t.clear()
-            buf_x.clear()
-            return out
-        return None
+    def _solver(self) -> Any:
+        ctx, sv = self.ctx, self.ctx.sc.solver
+        mode = self.mode
 
-    while t0 < t_end:
-        segments += 1
-        if segments > MAX_SEGMENTS or stalls > MAX_STALLS:
-            raise ModelError(
-                "the piston chatters on an end stop (too many contacts); tighten the solver "
-                "tolerances or change the friction"
-            )
-        seg_mode = mode
+        def fun(t: float, xx: np.ndarray) -> np.ndarray:
+            return rhs(t, xx, ctx, mode)
 
-        def fun(t: float, xx: np.ndarray, _m: int = seg_mode) -> np.ndarray:
-            return rhs(t, xx, ctx, _m)
-
-        options: dict[str, Any] = {"rtol": sv.rtol, "atol": atol}
+        options: dict[str, Any] = {"rtol": sv.rtol, "atol": _atol(ctx)}
         if sv.max_step is not None:
             options["max_step"] = sv.max_step
-        solver = _METHODS[sv.method](fun, t0, x, t_end, **options)
-        evs = _events(ctx, mode)
-        emit(t0, None, (t0, x.copy()))
-        g = [e(t0, x) for e in evs]
-        hit = None
-        while solver.status == "running":
-            t_old = solver.t
-            solver.step()
-            if solver.status == "failed":
-                raise ModelError(f"the integrator failed at t = {solver.t:.4g} s: {solver.message}")
-            if deadline is not None and time.monotonic() > deadline:
-                raise ModelError(
-                    f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {solver.t:.4g} s"
-                )
-            dense = solver.dense_output()
-            g_new = [e(solver.t, solver.y) for e in evs]
-            roots = []
-            for j, e in enumerate(evs):
-                if _crossed(g[j], g_new[j], e.direction):  # type: ignore[attr-defined]
-                    if g[j] == 0.0:
-                        roots.append((t_old, j))
-                    else:
-                        tr = brentq(
-                            lambda tt, _e=e, _d=dense: _e(tt, _d(tt)), t_old, solver.t, xtol=EVENT_TOL
-                        )
-                        roots.append((tr, j))
-            g = g_new
-            if roots:
-                hit = min(roots)
-                emit(hit[0], dense)
+        if self._h0 is not None:  # a caller's step, for the first segment (a later one starts afresh)
+            options["first_step"] = min(self._h0, float(self.t_eval[-1]) - self.t)
+            self._h0 = None
+        return _METHODS[self.method](fun, self.t, self.x, float(self.t_eval[-1]), **options)
+
+    def _integrate(self) -> Iterator[None]:
+        """The segments until the end: yields after each step (the driver of :meth:`advance`)."""
+        t_end = float(self.t_eval[-1])
+        while self.t < t_end:
+            self.segments += 1
+            if self.segments > MAX_SEGMENTS or self.stalls > MAX_STALLS:
+                raise ModelError(_CHATTER)
+            hit = yield from self._segment()
+            if hit is None:
                 break
-            emit(solver.t, dense, (solver.t, solver.y.copy()))
-            chunk = flush()
-            if chunk is not None:
-                yield chunk
-        nfev += solver.nfev
-        if hit is None:
-            break
-        te, which = hit
+            self._terminal_event(*hit)
+
+    def _segment(self) -> Generator[None, None, tuple[float, int, Any] | None]:
+        """One segment in the present mode: (event time, which, dense output), or None at the end."""
+        solver = self._solver()
+        evs = _events(self.ctx, self.mode)
+        self._emit(self.t, None, (self.t, self.x.copy()))
+        g = [e(self.t, self.x) for e in evs]
+        try:
+            while solver.status == "running":
+                t_old = solver.t
+                self._step(solver)
+                dense = solver.dense_output()
+                g_new = [e(solver.t, solver.y) for e in evs]
+                hit = self._first_root(evs, g, g_new, t_old, solver.t, dense)
+                g = g_new
+                if hit is not None:
+                    self._emit(hit[0], dense)
+                    return hit[0], hit[1], dense
+                self._emit(solver.t, dense, (solver.t, solver.y.copy()))
+                yield
+            self.t, self.x = float(solver.t), np.asarray(solver.y, dtype=float).copy()
+            return None
+        finally:
+            self.nfev += solver.nfev
+            self.h = solver.step_size if solver.step_size else self.h
+
+    def _step(self, solver: Any) -> None:
+        solver.step()
+        if solver.status == "failed":
+            raise ModelError(f"the integrator failed at t = {solver.t:.4g} s: {solver.message}")
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            raise ModelError(
+                f"the run exceeded its wall-time budget of {self.ctx.sc.solver.max_wall_time:g} s "
+                f"at t = {solver.t:.4g} s"
+            )
+
+    @staticmethod
+    def _first_root(
+        evs: list[Any], g: list[float], g_new: list[float], t_old: float, t_new: float, dense: Any
+    ) -> tuple[float, int] | None:
+        roots = []
+        for j, e in enumerate(evs):
+            if not _crossed(g[j], g_new[j], e.direction):
+                continue
+            if g[j] == 0.0:
+                roots.append((t_old, j))
+            else:
+                tr = brentq(lambda tt, _e=e: _e(tt, dense(tt)), t_old, t_new, xtol=EVENT_TOL)
+                roots.append((tr, j))
+        return min(roots) if roots else None
+
+    def _terminal_event(self, te: float, which: int, dense: Any) -> None:
+        """Reset the state at the event, switch the mode, log the event."""
         xe = np.asarray(dense(te), dtype=float).copy()
-        stalls = stalls + 1 if te - t0 < STALL_TIME else 0
-        if mode == FREE:
-            xe[1] = 0.0 if which == 0 else ctx.stroke
+        self.stalls = self.stalls + 1 if te - self.t < STALL_TIME else 0
+        if self.mode == FREE:
+            xe[1] = 0.0 if which == 0 else self.ctx.stroke
             xe[2] = 0.0
-            mode = _mode_at_rest(xe, ctx)
-            events.append({"t": te, "event": EVENT_NAMES[which]})
+            self._events.append({"t": te, "event": EVENT_NAMES[which]})
+            self.mode = _mode_at_rest(xe, self.ctx)
         else:
-            events.append({"t": te, "event": EVENT_NAMES[2 if mode == LOW else 3]})
-            mode = FREE
-        t0, x = te, xe
-    chunk = flush(force=True)
-    if chunk is not None:
-        yield chunk
-    stats.update(nfev=int(nfev), segments=segments, method=sv.method)
+            self._events.append({"t": te, "event": EVENT_NAMES[2 if self.mode == LOW else 3]})
+            self.mode = FREE
+        self.t, self.x = te, xe
 
 
 _COMPILED_STATUS = {
     compiled.ST_FAILED: "the step size fell below the resolution of t",
     compiled.ST_MAXSTEPS: "too many steps",
 }
+
+
+class _Compiled:
+    """:class:`model.compiled.CompiledRun` with its statuses raised as :class:`ModelError`."""
+
+    def __init__(
+        self, ctx: Context, x0: np.ndarray, mode0: int, t_eval: np.ndarray, t0: float, h: float | None
+    ):
+        self.run = compiled.CompiledRun(ctx, x0, mode0, t_eval, _atol(ctx), t0=t0)
+        if h is not None and h > 0:
+            self.run.S[compiled.S_H] = h
+
+    @property
+    def done(self) -> bool:
+        return self.run.done
+
+    def advance(self, max_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        t, X = self.run.advance(max_samples)
+        status = self.run.status
+        if status == compiled.ST_CHATTER:
+            raise ModelError(_CHATTER)
+        if status in _COMPILED_STATUS:
+            t_now = float(self.run.S[compiled.S_T])
+            raise ModelError(f"the integrator failed at t = {t_now:.4g} s: {_COMPILED_STATUS[status]}")
+        return t, X
+
+    def events(self) -> list[dict[str, Any]]:
+        return self.run.events()
+
+    def stats(self) -> dict[str, int]:
+        return self.run.stats()
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.run.x
+
+    @property
+    def mode(self) -> int:
+        return int(self.run.J[compiled.J_MODE])
+
+    @property
+    def h(self) -> float:
+        return float(self.run.S[compiled.S_H])
+
+
+def _run(
+    ctx: Context,
+    x0: np.ndarray,
+    mode0: int,
+    t_eval: np.ndarray,
+    t0: float = 0.0,
+    *,
+    method: str | None = None,
+    h: float | None = None,
+    deadline: float | None = None,
+) -> ScipyRun | _Compiled:
+    """The run of the path that ``method`` (default: the scenario's) names."""
+    method = ctx.sc.solver.method if method is None else method
+    if method == COMPILED_METHOD:
+        return _Compiled(ctx, x0, mode0, t_eval, t0, h)
+    return ScipyRun(ctx, x0, mode0, t_eval, t0, method=method, h=h, deadline=deadline)
+
+
+def _iterate(
+    ctx: Context,
+    t_eval: np.ndarray,
+    events: list[dict[str, Any]],
+    stats: dict[str, Any],
+    chunk: int,
+    method: str,
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Either path from the initial state: chunks of samples (stroke clipped to the stops)."""
+    sv = ctx.sc.solver
+    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
+    if deadline is not None:
+        chunk = min(chunk, 2000)  # look at the clock now and then
+    x = initial_state(ctx)
+    run = _run(ctx, x, _mode_at_rest(x, ctx), t_eval, method=method, deadline=deadline)
+    n_events = 0
+    while not run.done:
+        t, X = run.advance(chunk)
+        new = run.events()
+        events.extend(new[n_events:])
+        n_events = len(new)
+        if deadline is not None and time.monotonic() > deadline:
+            t_now = float(t[-1]) if t.size else 0.0
+            raise ModelError(
+                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t_now:.4g} s"
+            )
+        if t.size:
+            X = X.copy()
+            X[1] = np.clip(X[1], 0.0, ctx.stroke)
+            yield t, X
+    stats.update(run.stats(), method=method)
+
+
+def integrate_iter(
+    ctx: Context, t_eval: np.ndarray, events: list[dict[str, Any]], stats: dict[str, Any]
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Integrate the hybrid system on the scipy path (:class:`ScipyRun`, the scenario's method),
+    yielding ``(t, X)`` chunks of the output grid as the integrator passes them (X has shape
+    (5, n)). End-stop contacts and releases are appended to ``events``, solver statistics to
+    ``stats``. The samples do not depend on how they are chunked.
+    """
+    yield from _iterate(ctx, t_eval, events, stats, CHUNK_SAMPLES, ctx.sc.solver.method)
 
 
 def integrate_iter_compiled(
@@ -450,68 +603,36 @@ def integrate_iter_compiled(
     Each chunk holds at least ``chunk`` samples (the integrator stops after a whole step) and the
     run resumes exactly where it stopped, so the samples do not depend on ``chunk``.
     """
-    sv = ctx.sc.solver
-    atol = np.array([sv.atol[s] for s in STATES])
-    x = initial_state(ctx)
-    P = ctx.packed[0]
-    run = compiled.CompiledRun(ctx, x, compiled.mode_at_rest(x, P, ctx.theta_grid, ctx.y_grid), t_eval, atol)
-    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
-    if deadline is not None:
-        chunk = min(chunk, 2000)  # look at the clock now and then
-    n_events = 0
-    while not run.done:
-        t, X = run.advance(chunk)
-        new = run.events()
-        events.extend(new[n_events:])
-        n_events = len(new)
-        status = run.status
-        t_now = float(run.S[compiled.S_T])
-        if status == compiled.ST_CHATTER:
-            raise ModelError(
-                "the piston chatters on an end stop (too many contacts); tighten the solver "
-                "tolerances or change the friction"
-            )
-        if status in _COMPILED_STATUS:
-            raise ModelError(f"the integrator failed at t = {t_now:.4g} s: {_COMPILED_STATUS[status]}")
-        if deadline is not None and time.monotonic() > deadline:
-            raise ModelError(
-                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t_now:.4g} s"
-            )
-        if t.size:
-            X = X.copy()
-            X[1] = np.clip(X[1], 0.0, ctx.stroke)
-            yield t, X
-    stats.update(run.stats(), method=COMPILED_METHOD)
+    yield from _iterate(ctx, t_eval, events, stats, chunk, COMPILED_METHOD)
 
 
 def advance(
-    ctx: Context, x: np.ndarray, mode: int, t0: float, t1: float, h: float | None = None
-) -> tuple[np.ndarray, int, list[dict[str, Any]], float]:
-    """Advance a hybrid state from ``t0`` to ``t1`` on the compiled path (live sessions).
+    ctx: Context,
+    x: np.ndarray,
+    mode: int,
+    t0: float,
+    t1: float,
+    h: float | None = None,
+    *,
+    method: str = COMPILED_METHOD,
+) -> tuple[np.ndarray, int, list[dict[str, Any]], float | None]:
+    """Advance a hybrid state from ``t0`` to ``t1`` (live sessions, co-simulation).
 
-    Returns ``(x, mode, events, h)``: the state at t1 (stroke clipped to the stops), the segment
-    mode there (``FREE``, ``LOW``, ``HIGH``), the end-stop events on the way and the step size
-    to pass as ``h`` to the next call (so a run of short calls does not restart from tiny steps).
-    Raises :class:`ModelError` as :func:`simulate` does.
+    ``method``: ``"Rodas4"`` (default) the compiled path, or one of scipy's (the reference path,
+    :class:`ScipyRun`); the hybrid logic is each path's one driver. Returns ``(x, mode, events,
+    h)``: the state at t1 (stroke clipped to the stops), the segment mode there (``FREE``,
+    ``LOW``, ``HIGH``), the end-stop events on the way and the step size to pass as ``h`` to the
+    next call (so a run of short calls does not restart from tiny steps). Raises
+    :class:`ModelError` as :func:`simulate` does.
     """
-    sv = ctx.sc.solver
-    atol = np.array([sv.atol[s] for s in STATES])
-    run = compiled.CompiledRun(ctx, x, mode, np.array([t0, t1]), atol, t0=t0)
-    if h is not None and h > 0:
-        run.S[compiled.S_H] = h
-    run.advance(2)
-    status = run.status
-    if status == compiled.ST_CHATTER:
-        raise ModelError("the piston chatters on an end stop (too many contacts)")
-    if status in _COMPILED_STATUS:
-        raise ModelError(
-            f"the integrator failed at t = {run.S[compiled.S_T]:.4g} s: {_COMPILED_STATUS[status]}"
-        )
-    x_new = run.x.copy()
+    run = _run(ctx, x, mode, np.array([t0, t1]), t0, method=method, h=h)
+    while not run.done:
+        run.advance(2)
+    x_new = np.array(run.x, dtype=float)
     x_new[1] = min(max(x_new[1], 0.0), ctx.stroke)
     if not np.all(np.isfinite(x_new)):
         raise ModelError("the run produced non-finite values; check the parameters and tolerances")
-    return x_new, int(run.J[compiled.J_MODE]), run.events(), float(run.S[compiled.S_H])
+    return x_new, run.mode, run.events(), run.h
 
 
 def warm_up() -> None:
@@ -553,7 +674,7 @@ def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.
     out = np.empty((8, t.size))
     compiled.series_into(
         np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P,
-        ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out,
+        ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, np.empty(5), out,
     )  # fmt: skip
     q1, q2, x1, current, theta, f, m, sp = out
     return {

@@ -1,0 +1,47 @@
+"""The integrator alone (model.rodas4), over a right-hand side that is not the servo valve's."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from model import rodas4 as R
+from model._jit import NRT
+
+
+@njit(_nrt=NRT)
+def _linear(t, x, data, out):
+    # a stiff linear system with a forcing: x0' = -lam (x0 - cos t), x1' = x0 - x1
+    lam = data[0]
+    out[0] = -lam * (x[0] - math.cos(t))
+    out[1] = x[0] - x[1]
+
+
+@njit(_nrt=NRT)
+def _solve(x, t_end, data, S, J, atol, rtol, W, piv, skip):
+    t = 0.0
+    while t < t_end:
+        h0 = min(S[R.S_H], t_end - t)
+        outcome, h, _made = R.step(_linear, data, S, J, t, x, h0, atol, rtol, skip, True, 10_000, W, piv)
+        if outcome != R.STEP_OK:
+            return -1.0
+        t += h
+        for i in range(x.shape[0]):
+            x[i] = W[R.XN, i]
+    return t
+
+
+def test_the_method_alone_meets_its_tolerance():
+    lam = 1e4
+    x = np.array([1.0, 0.0])
+    S, J = np.zeros(R.N_S), np.zeros(R.N_J, dtype=np.int64)
+    S[R.S_H] = 1e-6
+    W, piv, skip = R.workspace(2)
+    t = _solve(x, 2.0, np.array([lam]), S, J, np.full(2, 1e-10), 1e-8, W, piv, skip)
+    assert t == 2.0
+    # x0 follows cos t after the fast transient; the exact particular solution
+    x0 = lam * (lam * math.cos(2.0) + math.sin(2.0)) / (lam**2 + 1)
+    assert abs(x[0] - x0) < 1e-7
+    assert 0 < J[R.J_NREJ] < J[R.J_NSTEP] < 3000  # the stiff transient costs steps, not failures
