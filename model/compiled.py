@@ -59,7 +59,24 @@ from pydantic import BaseModel
 from ._jit import jit
 from .aero import RAD2DEG
 from .flow import P_FLOOR, PR_LAMINAR
-from .hybrid import EVENT_NAMES, EVENT_TOL, FREE, HIGH, LOW, MAX_SEGMENTS, MAX_STALLS, STALL_TIME
+from .hybrid import (
+    EV_COEF,
+    EV_DIR,
+    EV_IMPACT,
+    EV_MODE,
+    EV_TO,
+    EVENT_NAMES,
+    EVENT_TOL,
+    FREE,
+    HIGH,  # noqa: F401 (the mode numbers, re-exported)
+    LOW,  # noqa: F401
+    MAX_SEGMENTS,
+    MAX_STALLS,
+    MODE_MOVES,
+    MODE_REST,
+    REST,
+    STALL_TIME,
+)
 from .kinds import (
     LAW_ANGLE_STEP,
     LAW_CURRENT_STEP,
@@ -481,7 +498,7 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
         vol = P[I_V] + P[I_A1] * y
         dp2 = P[I_NPOLY] * (P[I_R] * P[I_T2] * net - p2 * P[I_A1] * v) / vol
     out[0] = dp2
-    if mode == FREE:
+    if MODE_MOVES[mode]:
         out[1] = v
         out[2] = acceleration(p2, y, v, theta, P)
     else:
@@ -517,27 +534,33 @@ def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, x, out):
 
 @jit(inline="always")
 def net_drive(x, P, th_grid, y_grid):
-    """Twin of :func:`model.system._net_drive`."""
+    """Twin of :func:`model.system.net_drive`."""
     return drive_force(x[0], x[1], interp(x[1], y_grid, th_grid), P)
 
 
 @jit(inline="always")
-def mode_at_rest(x, P, th_grid, y_grid):
-    """Twin of :func:`model.system._mode_at_rest`."""
-    if x[1] <= 0.0 and net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
-        return LOW
-    if x[1] >= P[I_STROKE] and -net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
-        return HIGH
-    return FREE
+def guard(ev, x, P, th_grid, y_grid):
+    """Twin of :func:`model.system.guard`: event ``ev``'s function at state x (model.hybrid)."""
+    c = EV_COEF[ev]
+    g = c[0] * x[1]
+    if c[1] != 0.0:
+        g += c[1] * net_drive(x, P, th_grid, y_grid)
+    return g + c[2] * P[I_STROKE] + c[3] * P[I_FSTATIC]
 
 
 @jit(inline="always")
-def event_value(j, x, mode, P, th_grid, y_grid):
-    """The event functions of :func:`model.system._events`: j = 0, 1 off the stops, 0 on one."""
-    if mode == FREE:
-        return x[1] if j == 0 else x[1] - P[I_STROKE]
-    sign = 1.0 if mode == LOW else -1.0
-    return sign * net_drive(x, P, th_grid, y_grid) - P[I_FSTATIC]
+def initial_mode(x, P, th_grid, y_grid):
+    """Twin of :func:`model.system.initial_mode`: the mode of a piston at rest at x."""
+    for m in range(MODE_MOVES.shape[0]):
+        if MODE_MOVES[m] or MODE_REST[m, 0] * x[1] + MODE_REST[m, 1] * P[I_STROKE] > 0.0:
+            continue
+        held = True
+        for ev in range(EV_MODE.shape[0]):
+            if EV_MODE[ev] == m and guard(ev, x, P, th_grid, y_grid) > 0.0:
+                held = False
+        if held:
+            return m
+    return FREE
 
 
 @jit(inline="always")
@@ -593,7 +616,7 @@ def _put_state(x, xn):
 @jit(inline="always")
 def _zero_columns(J, P, skip):
     """The Jacobian columns that are exactly zero, or multiply stage increments that are."""
-    frozen = J[J_MODE] != FREE
+    frozen = not MODE_MOVES[J[J_MODE]]
     skip[0] = False
     skip[1] = frozen
     skip[2] = frozen
@@ -640,8 +663,8 @@ def _step_to_try(S, P):
 
 
 @jit(inline="always")
-def _locate(j, t, h, g0, mode, P, th_grid, y_grid, W):
-    """Event j's time in the step (t, t + h), by bisection on the dense output."""
+def _locate(ev, t, h, g0, P, th_grid, y_grid, W):
+    """Event ev's time in the step (t, t + h), by bisection on the dense output."""
     xi = W[XI]
     a, b = 0.0, 1.0
     ga = g0
@@ -650,7 +673,7 @@ def _locate(j, t, h, g0, mode, P, th_grid, y_grid, W):
             break
         m = 0.5 * (a + b)
         dense(m, W, xi)
-        gm = event_value(j, xi, mode, P, th_grid, y_grid)
+        gm = guard(ev, xi, P, th_grid, y_grid)
         if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
             a, ga = m, gm
         else:
@@ -660,21 +683,21 @@ def _locate(j, t, h, g0, mode, P, th_grid, y_grid, W):
 
 @jit(inline="always")
 def _first_event(t, h, mode, x, P, th_grid, y_grid, W):
-    """The first event of the step from (t, x) to W[XN]: (time, j), j = -1 for none."""
-    n_events = 2 if mode == FREE else 1
+    """The first event of the mode in the step from (t, x) to W[XN]: (time, ev), ev = -1 for none."""
     hit_t = math.inf
-    hit_j = -1
-    for j in range(n_events):
-        direction = -1 if (mode == FREE and j == 0) else 1
-        g0 = event_value(j, x, mode, P, th_grid, y_grid)
-        g1 = event_value(j, W[XN], mode, P, th_grid, y_grid)
-        if not _crossed(g0, g1, direction):
+    hit = -1
+    for ev in range(EV_MODE.shape[0]):
+        if EV_MODE[ev] != mode:
             continue
-        tr = t if g0 == 0.0 else _locate(j, t, h, g0, mode, P, th_grid, y_grid, W)
+        g0 = guard(ev, x, P, th_grid, y_grid)
+        g1 = guard(ev, W[XN], P, th_grid, y_grid)
+        if not _crossed(g0, g1, EV_DIR[ev]):
+            continue
+        tr = t if g0 == 0.0 else _locate(ev, t, h, g0, P, th_grid, y_grid, W)
         if tr < hit_t:
             hit_t = tr
-            hit_j = j
-    return hit_t, hit_j
+            hit = ev
+    return hit_t, hit
 
 
 @jit(inline="always")
@@ -695,26 +718,21 @@ def _write_samples(J, t, h, t_stop, exact, t_eval, X_out, W):
 
 
 @jit(inline="always")
-def _terminal_event(S, J, x, hit_t, hit_j, t, h, P, th_grid, y_grid, W, ev_t, ev_kind):
-    """Reset the state at the event, switch the mode, log the event, start a new segment."""
+def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_kind):
+    """Reset the state at event ``ev`` (model.hybrid.EVENTS), switch the mode, log the event,
+    start a new segment."""
     xe = W[XI]
     dense((hit_t - t) / h, W, xe)
     J[J_STALL] = J[J_STALL] + 1 if hit_t - S[S_SEG0] < STALL_TIME else 0
-    mode = J[J_MODE]
-    if mode == FREE:
-        xe[1] = 0.0 if hit_j == 0 else P[I_STROKE]
+    if not math.isnan(EV_IMPACT[ev]):  # an inelastic impact
+        xe[1] = EV_IMPACT[ev] * P[I_STROKE]
         xe[2] = 0.0
-        new_mode = mode_at_rest(xe, P, th_grid, y_grid)
-        kind = 0 if hit_j == 0 else 1
-    else:
-        new_mode = FREE
-        kind = 2 if mode == LOW else 3
+    J[J_MODE] = EV_TO[ev] if EV_TO[ev] != REST else initial_mode(xe, P, th_grid, y_grid)
     nev = J[J_NEV]
     if nev < ev_t.shape[0]:
         ev_t[nev] = hit_t
-        ev_kind[nev] = kind
+        ev_kind[nev] = ev
     J[J_NEV] = nev + 1
-    J[J_MODE] = new_mode
     S[S_T] = hit_t
     S[S_SEG0] = hit_t
     for i in range(x.shape[0]):
@@ -760,13 +778,13 @@ def integrate_chunk(
         if outcome != STEP_OK:
             J[J_STATUS] = ST_FAILED if outcome == STEP_TOO_SMALL else ST_MAXSTEPS
             return
-        hit_t, hit_j = _first_event(t, h, J[J_MODE], x, P, th_grid, y_grid, W)
-        _write_samples(J, t, h, hit_t if hit_j >= 0 else t + h, hit_j < 0, t_eval, X_out, W)
-        if hit_j < 0:
+        hit_t, hit = _first_event(t, h, J[J_MODE], x, P, th_grid, y_grid, W)
+        _write_samples(J, t, h, hit_t if hit >= 0 else t + h, hit < 0, t_eval, X_out, W)
+        if hit < 0:
             S[S_T] = t + h
             _put_state(x, W[XN])
         else:
-            _terminal_event(S, J, x, hit_t, hit_j, t, h, P, th_grid, y_grid, W, ev_t, ev_kind)
+            _terminal_event(S, J, x, hit_t, hit, t, h, P, th_grid, y_grid, W, ev_t, ev_kind)
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------

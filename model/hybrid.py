@@ -1,19 +1,96 @@
-"""The hybrid modes of the piston and the numbers both integration paths share.
+"""The hybrid modes of the piston and their events: data that both integration paths iterate over.
 
+Modes
+-----
 ``FREE``: off the stops, the full Eq. 9. ``LOW`` / ``HIGH``: held on the closed / open stop, the
-mechanics frozen until the net force away from the stop exceeds the static friction.
+mechanics frozen (``moves`` False) until the net force away from the stop exceeds the static
+friction. A mode that holds has a *rest condition* ``rest_y * y + rest_stroke * stroke <= 0``
+(on its stop); :func:`model.system.initial_mode` (and its compiled twin) gives a piston at rest
+the first holding mode whose rest condition holds and none of whose events would fire at once,
+else ``FREE``.
+
+Events
+------
+Each row of :data:`EVENTS` is watched in one mode: its guard is the linear form
+
+    g(x) = y * y + net * F_net(x) + stroke * stroke + fstatic * F_static
+
+(``F_net`` the drive force of :func:`model.actuator.drive_force`, ``F_static`` the static
+friction), it fires where g crosses zero in ``direction`` (scipy's convention, +1 rising), is
+terminal, and resets the state: ``impact`` (a fraction of the stroke) puts the piston there with
+v = 0 (an inelastic impact), NaN leaves the state alone; the next mode is ``to``, or the rest rule
+where ``to`` is ``REST``. The drivers (:class:`model.system.ScipyRun`,
+:func:`model.compiled.integrate_chunk`) loop over the present mode's rows; neither knows how many
+modes there are. A mode with its own events (friction that sticks mid-stroke, say) is a row in
+:data:`MODES` and rows in :data:`EVENTS`, plus its guard terms where the linear form does not
+cover them.
 
 Pure Python: :mod:`model.system` (the scipy path) and :mod:`model.compiled` (the compiled path)
 both read these values, so this module is one of the sources numba's cache is keyed on
-(:mod:`model._jit`).
+(:mod:`model._jit`); the arrays below are the tables as the compiled code reads them.
 """
 
 from __future__ import annotations
 
-FREE, LOW, HIGH = 0, 1, 2
-MODE_NAMES = ("free", "closed stop", "open stop")
+import math
+from dataclasses import dataclass
 
-EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open stop")
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Mode:
+    name: str
+    moves: bool  # the mechanics (y, v) integrate; False: frozen on a stop
+    rest_y: float = math.nan  # rest condition rest_y * y + rest_stroke * stroke <= 0 (NaN: none)
+    rest_stroke: float = math.nan
+
+
+@dataclass(frozen=True)
+class Event:
+    name: str  # as logged
+    mode: int  # the mode it is watched in
+    direction: int
+    y: float = 0.0
+    net: float = 0.0
+    stroke: float = 0.0
+    fstatic: float = 0.0
+    impact: float = math.nan  # y := impact * stroke, v := 0 at the event (NaN: no reset)
+    to: int = -1  # the next mode (REST: the rest rule decides)
+
+
+MODES: tuple[Mode, ...] = (
+    Mode("free", True),
+    Mode("closed stop", False, rest_y=1.0, rest_stroke=0.0),  # y <= 0
+    Mode("open stop", False, rest_y=-1.0, rest_stroke=1.0),  # y >= stroke
+)
+FREE, LOW, HIGH = (
+    next(j for j, m in enumerate(MODES) if m.name == n) for n in ("free", "closed stop", "open stop")
+)
+REST = -1
+
+EVENTS: tuple[Event, ...] = (
+    Event("closed stop", FREE, -1, y=1.0, impact=0.0),  # y falls through 0
+    Event("open stop", FREE, 1, y=1.0, stroke=-1.0, impact=1.0),  # y rises through the stroke
+    Event("leaves closed stop", LOW, 1, net=1.0, fstatic=-1.0, to=FREE),  # F_net > F_static
+    Event("leaves open stop", HIGH, 1, net=-1.0, fstatic=-1.0, to=FREE),  # -F_net > F_static
+)
+EVENT_NAMES = tuple(e.name for e in EVENTS)
+
+
+def events_of(mode: int) -> tuple[int, ...]:
+    """The rows of :data:`EVENTS` watched in ``mode``."""
+    return tuple(j for j, e in enumerate(EVENTS) if e.mode == mode)
+
+
+# the tables as the compiled code reads them
+MODE_MOVES = np.array([m.moves for m in MODES])
+MODE_REST = np.array([[m.rest_y, m.rest_stroke] for m in MODES])
+EV_MODE = np.array([e.mode for e in EVENTS], dtype=np.int64)
+EV_DIR = np.array([e.direction for e in EVENTS], dtype=np.int64)
+EV_COEF = np.array([[e.y, e.net, e.stroke, e.fstatic] for e in EVENTS])
+EV_IMPACT = np.array([e.impact for e in EVENTS])
+EV_TO = np.array([e.to for e in EVENTS], dtype=np.int64)
 
 # the chatter guard: a run stops with an error past MAX_SEGMENTS segments, or past MAX_STALLS
 # segments in a row that each last less than STALL_TIME

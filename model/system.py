@@ -20,6 +20,7 @@ accuracy tests compare the two).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
@@ -34,7 +35,19 @@ from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import load_force, load_torque
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
-from .hybrid import EVENT_NAMES, EVENT_TOL, FREE, HIGH, LOW, MAX_SEGMENTS, MAX_STALLS, STALL_TIME
+from .hybrid import (
+    EVENT_TOL,
+    EVENTS,
+    FREE,
+    HIGH,  # noqa: F401 (the mode numbers, re-exported)
+    LOW,  # noqa: F401
+    MAX_SEGMENTS,
+    MAX_STALLS,
+    MODES,
+    REST,
+    STALL_TIME,
+    events_of,
+)
 from .linkage import check_assembly, dy_dtheta, y_of_theta
 from .metrics import step_metrics
 from .params import ServoParams
@@ -247,16 +260,28 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     return np.array([dp2, dy, dv, dxi, di], dtype=float)
 
 
-def _net_drive(x: np.ndarray, ctx: Context) -> float:
+def net_drive(x: np.ndarray, ctx: Context) -> float:
+    """The drive force on the piston at state x (:func:`model.actuator.drive_force`)."""
     return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p))
 
 
-def _mode_at_rest(x: np.ndarray, ctx: Context) -> int:
-    """The mode of a piston at rest at state x (on a stop it stays unless forces overcome friction)."""
-    if x[1] <= 0.0 and _net_drive(x, ctx) <= ctx.f_static:
-        return LOW
-    if x[1] >= ctx.stroke and -_net_drive(x, ctx) <= ctx.f_static:
-        return HIGH
+def guard(ev: int, x: np.ndarray, ctx: Context) -> float:
+    """Event ``ev``'s function (a row of :data:`model.hybrid.EVENTS`) at state x."""
+    e = EVENTS[ev]
+    g = e.y * float(x[1])
+    if e.net != 0.0:
+        g += e.net * net_drive(x, ctx)
+    return g + e.stroke * ctx.stroke + e.fstatic * ctx.f_static
+
+
+def initial_mode(x: np.ndarray, ctx: Context) -> int:
+    """The mode of a piston at rest at state x: the first mode of :data:`model.hybrid.MODES` that
+    holds it (its rest condition true, none of its events due), else ``FREE``."""
+    for m, mode in enumerate(MODES):
+        if mode.moves or mode.rest_y * float(x[1]) + mode.rest_stroke * ctx.stroke > 0.0:
+            continue
+        if all(guard(ev, x, ctx) <= 0.0 for ev in events_of(m)):
+            return m
     return FREE
 
 
@@ -271,24 +296,16 @@ def initial_state(ctx: Context) -> np.ndarray:
 
 
 def _events(ctx: Context, mode: int) -> list[Callable[..., float]]:
-    if mode == FREE:
+    """scipy event functions for the events watched in ``mode`` (terminal, with their direction)."""
+    out = []
+    for ev in events_of(mode):
 
-        def hit_low(t: float, x: np.ndarray) -> float:
-            return float(x[1])
+        def g(t: float, x: np.ndarray, _ev: int = ev) -> float:
+            return guard(_ev, x, ctx)
 
-        def hit_high(t: float, x: np.ndarray) -> float:
-            return float(x[1] - ctx.stroke)
-
-        hit_low.terminal, hit_low.direction = True, -1  # type: ignore[attr-defined]
-        hit_high.terminal, hit_high.direction = True, 1  # type: ignore[attr-defined]
-        return [hit_low, hit_high]
-    sign = 1.0 if mode == LOW else -1.0
-
-    def release(t: float, x: np.ndarray) -> float:
-        return sign * _net_drive(x, ctx) - ctx.f_static
-
-    release.terminal, release.direction = True, 1  # type: ignore[attr-defined]
-    return [release]
+        g.terminal, g.direction, g.row = True, EVENTS[ev].direction, ev  # type: ignore[attr-defined]
+        out.append(g)
+    return out
 
 
 @lru_cache(maxsize=64)
@@ -459,24 +476,22 @@ class ScipyRun:
             if not _crossed(g[j], g_new[j], e.direction):
                 continue
             if g[j] == 0.0:
-                roots.append((t_old, j))
+                roots.append((t_old, e.row))
             else:
                 tr = brentq(lambda tt, _e=e: _e(tt, dense(tt)), t_old, t_new, xtol=EVENT_TOL)
-                roots.append((tr, j))
+                roots.append((tr, e.row))
         return min(roots) if roots else None
 
-    def _terminal_event(self, te: float, which: int, dense: Any) -> None:
-        """Reset the state at the event, switch the mode, log the event."""
+    def _terminal_event(self, te: float, ev: int, dense: Any) -> None:
+        """Reset the state at event ``ev`` (model.hybrid.EVENTS), switch the mode, log the event."""
+        e = EVENTS[ev]
         xe = np.asarray(dense(te), dtype=float).copy()
         self.stalls = self.stalls + 1 if te - self.t < STALL_TIME else 0
-        if self.mode == FREE:
-            xe[1] = 0.0 if which == 0 else self.ctx.stroke
+        if not math.isnan(e.impact):  # an inelastic impact
+            xe[1] = e.impact * self.ctx.stroke
             xe[2] = 0.0
-            self._events.append({"t": te, "event": EVENT_NAMES[which]})
-            self.mode = _mode_at_rest(xe, self.ctx)
-        else:
-            self._events.append({"t": te, "event": EVENT_NAMES[2 if self.mode == LOW else 3]})
-            self.mode = FREE
+        self._events.append({"t": te, "event": e.name})
+        self.mode = e.to if e.to != REST else initial_mode(xe, self.ctx)
         self.t, self.x = te, xe
 
 
@@ -561,7 +576,7 @@ def _iterate(
     if deadline is not None:
         chunk = min(chunk, 2000)  # look at the clock now and then
     x = initial_state(ctx)
-    run = _run(ctx, x, _mode_at_rest(x, ctx), t_eval, method=method, deadline=deadline)
+    run = _run(ctx, x, initial_mode(x, ctx), t_eval, method=method, deadline=deadline)
     n_events = 0
     while not run.done:
         t, X = run.advance(chunk)

@@ -144,10 +144,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 def _warm_up() -> None:
-    try:
-        from model.system import warm_up
-    except ImportError:  # a model without a compiled path
-        return
+    from model.system import warm_up
+
     t0 = time.monotonic()
     try:
         warm_up()

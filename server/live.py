@@ -3,9 +3,10 @@
 The server owns the clock. At ``settings.live_rate_hz`` it applies the messages received since the
 last tick, advances the model over the wall time that passed times the speed, and sends the
 state. The step is :func:`model.system.advance`, the compiled integrator of :func:`model.simulate`
-stepping the hybrid state (end stops included) over the tick, about 30 us a tick; where the
-compiled path is not available it is the model's right-hand side (:func:`model.system.rhs` with a
-:class:`model.system.Context`) under scipy's LSODA with the same end-stop events (a few ms).
+stepping the hybrid state (end stops included) over the tick, about 30 us a tick; a session made
+with ``method="LSODA"`` (the tests' reference) steps the model's scipy driver instead
+(:class:`model.system.ScipyRun`, the same hybrid logic over the reference right-hand side, a few
+ms).
 Each tick runs in a worker thread, never on the event loop; only the ticker touches the session,
 so messages are queued and need no lock. When the client goes away both tasks end and nothing keeps running.
 
@@ -36,30 +37,25 @@ from typing import Any
 import numpy as np
 from fastapi import WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
-from scipy.integrate import solve_ivp
 
 from model import ModelError, Scenario, ServoParams
+from model.scenario import COMPILED_METHOD
 from model.system import (
-    FREE,
     STATES,
     Context,
-    _events,
-    _mode_at_rest,
+    advance,
     command,
     feedforward_current,
+    initial_mode,
     initial_state,
     make_context,
-    rhs,
 )
 from model.units import UnitError, to_si
 
-try:  # the compiled stepping of a hybrid state (model.system.advance), where the model has it
-    from model.system import advance as _compiled_advance
-except ImportError:  # pragma: no cover
-    _compiled_advance = None
-
 from .settings import Settings
 from .validation import complete, error_item
+
+_mode_at_rest = initial_mode  # the name LiveSession.apply uses
 
 DEG = math.pi / 180.0
 
@@ -80,8 +76,8 @@ class LiveSession:
     def __init__(
         self, preset: str = "paper", speed: float = 1.0, setpoint: float = 45 * DEG, method: str = "compiled"
     ) -> None:
-        self.method = method if _compiled_advance is not None else "LSODA"
-        self.h: float | None = None  # the compiled integrator's step, carried from tick to tick
+        self.method = method  # "compiled", or a scipy method ("LSODA": the tests' reference)
+        self.h: float | None = None  # the integrator's step, carried from tick to tick
         self.params = ServoParams.preset(preset)
         self.mode = "closed_loop"
         self.setpoint = setpoint
@@ -107,7 +103,7 @@ class LiveSession:
         self.h = None
         self.t = 0.0
         self.x = initial_state(self.ctx)
-        self.seg = _mode_at_rest(self.x, self.ctx)
+        self.seg = initial_mode(self.x, self.ctx)
 
     def apply(self, msg: Any) -> dict[str, Any] | None:
         """Apply one client message; raises :class:`LiveError` for a bad one."""
@@ -217,52 +213,17 @@ class LiveSession:
 
     # --- time ---
     def advance(self, dt: float) -> None:
-        """Integrate over ``dt`` seconds of model time, through any end-stop events."""
+        """Integrate over ``dt`` seconds of model time, through any end-stop events: the model's
+        hybrid driver (:func:`model.system.advance`) on the session's path."""
         if self.paused or dt <= 0:
             return
         ctx: Context = self.ctx
+        method = COMPILED_METHOD if self.method == "compiled" else self.method
         t_end = self.t + dt
-        if self.method == "compiled":
-            assert _compiled_advance is not None
-            self.x, self.seg, _events_seen, self.h = _compiled_advance(
-                ctx, self.x, self.seg, self.t, t_end, self.h
-            )
-            self.t = t_end
-            return
-        for _ in range(50):
-            if self.t >= t_end:
-                break
-            seg = self.seg
-
-            def fun(t: float, x: np.ndarray, _m: int = seg) -> np.ndarray:
-                return rhs(t, x, ctx, _m)
-
-            sol = solve_ivp(
-                fun,
-                (self.t, t_end),
-                self.x,
-                method="LSODA",
-                events=_events(ctx, seg),
-                rtol=1e-6,
-                atol=self.atol,
-            )
-            if sol.status == -1:
-                raise ModelError(f"the integrator failed at t = {self.t:.4g} s: {sol.message}")
-            if sol.status != 1:
-                self.t, self.x = t_end, sol.y[:, -1].copy()
-                break
-            k = next(j for j, te in enumerate(sol.t_events) if te.size)
-            te, xe = float(sol.t_events[k][0]), sol.y_events[k][0].copy()
-            if seg == FREE:
-                xe[1] = 0.0 if k == 0 else ctx.stroke
-                xe[2] = 0.0
-                self.seg = _mode_at_rest(xe, ctx)
-            else:
-                self.seg = FREE
-            self.t, self.x = te, xe
-        self.x[1] = min(max(self.x[1], 0.0), ctx.stroke)
-        if not np.all(np.isfinite(self.x)):
-            raise ModelError("the live run produced non-finite values; reset or change the parameters")
+        self.x, self.seg, _events_seen, self.h = advance(
+            ctx, self.x, self.seg, self.t, t_end, self.h, method=method
+        )
+        self.t = t_end
 
     def state(self) -> dict[str, Any]:
         ctx, x = self.ctx, self.x

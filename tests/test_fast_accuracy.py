@@ -197,12 +197,12 @@ def test_batch_rows_equal_run_case_rows():
 
 def test_advance_in_ticks_follows_simulate():
     """Live sessions: many short advances end where one run ends (to the tolerance)."""
-    from model.system import _mode_at_rest, advance, initial_state
+    from model.system import advance, initial_mode, initial_state
 
     p, sc = ServoParams(), Scenario(kind="angle_step", target="80 deg", t_end=1.5)
     ctx = make_context(p, sc)
     x, mode, t, h, events = initial_state(ctx), 0, 0.0, None, []
-    mode = _mode_at_rest(x, ctx)
+    mode = initial_mode(x, ctx)
     for _ in range(90):
         x, mode, ev, h = advance(ctx, x, mode, t, t + 1 / 60, h)
         events += ev
@@ -249,3 +249,40 @@ def test_series_twin(p, sc):
     assert set(got) == set(want)
     for name in want:
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, atol=1e-15, err_msg=name)
+
+
+@pytest.mark.parametrize("method", ["Rodas4", "LSODA"])
+def test_advance_on_either_path_follows_simulate(method):
+    """The one hybrid driver of each path, stepped in ticks, ends where a whole run ends."""
+    from model.system import advance, initial_mode, initial_state
+
+    p = ServoParams()
+    sc = Scenario(kind="current_step", current="100 mA", t_end=1.5)  # reaches the open stop
+    ctx = make_context(p, sc)
+    x = initial_state(ctx)
+    mode, t, h, events = initial_mode(x, ctx), 0.0, None, []
+    for _ in range(45):
+        x, mode, ev, h = advance(ctx, x, mode, t, t + 1 / 30, h, method=method)
+        events += ev
+        t += 1 / 30
+    r = _reference(p, sc)
+    assert abs(x[0] - r["p2"][-1]) <= 50.0
+    assert math.degrees(abs(float(ctx.theta(x[1])) - r["theta"][-1])) <= 0.02
+    assert [e["event"] for e in events] == [e["event"] for e in r.events]
+    assert mode == C.HIGH
+
+
+@pytest.mark.parametrize("p", PRESETS, ids=["paper", "physical"])
+def test_guard_and_initial_mode_twins(p):
+    from model.hybrid import EVENTS
+    from model.system import guard, initial_mode
+
+    ctx, P, _, _ = _P(p)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        y = rng.choice([0.0, ctx.stroke, rng.uniform(0, ctx.stroke)])
+        x = np.array([rng.uniform(p.p0, p.p1), y, 0.0, 0.0, 0.0])
+        for ev in range(len(EVENTS)):
+            want = guard(ev, x, ctx)
+            assert C.guard(ev, x, P, ctx.theta_grid, ctx.y_grid) == pytest.approx(want, rel=1e-12, abs=1e-12)
+        assert C.initial_mode(x, P, ctx.theta_grid, ctx.y_grid) == initial_mode(x, ctx)
