@@ -509,11 +509,12 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
 
 
 @jit()
-def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, x, out):
-    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint
-    (``x``: a work array of 5)."""
-    tau = P[I_TAUTM]
+def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, out):
+    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint,
+    with the changes ``CH`` in effect at each sample (``PW``, ``x``: work arrays)."""
     for k in range(t.shape[0]):
+        P = params_at(t[k], t[k], P0, CH, PW)
+        tau = P[I_TAUTM]
         for i in range(5):
             x[i] = X[i, k]
         theta = interp(x[1], y_grid, th_grid)
@@ -570,7 +571,7 @@ def _crossed(g0, g1, direction):
     return g0 >= 0.0 >= g1
 
 
-@jit()
+@jit(inline="always")
 def derive_into(P):
     """Fill the derived slots of ``P`` from its field slots (pack_params, and a run's changes)."""
     t0 = P[I_T0]
@@ -583,11 +584,54 @@ def derive_into(P):
     P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
 
 
+# --- changes during a run (model.inputs) ----------------------------------------------------------
+CH_SLOT, CH_T0, CH_T1, CH_V0, CH_V1 = range(5)  # the columns of a schedule table
+_CHANGE_SLOTS = {**{name: i for name, (i, _) in _T.fields.items()}, "current": I_CURRENT}
+
+
+def pack_schedule(schedule: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A :class:`model.inputs.Schedule` as the compiled path reads it: the table of rows (slot,
+    t0, t1, v0, v1), in onset order, and the sorted time events."""
+    CH = np.array([[_CHANGE_SLOTS[r.name], r.t0, r.t1, r.v0, r.v1] for r in schedule.rows], dtype=float)
+    return CH.reshape(-1, 5), np.array(schedule.breaks, dtype=float)
+
+
+@jit(inline="always")
+def params_at(t, t_seg, P, CH, PW):
+    """Twin of :func:`model.system.context_at`: P with the changes in effect at time t in the
+    segment that began at ``t_seg`` (the rows with onsets up to it; a later row of a slot
+    overriding an earlier one), in ``PW``; P itself where there are no changes."""
+    if CH.shape[0] == 0:
+        return P
+    for i in range(P.shape[0]):
+        PW[i] = P[i]
+    for r in range(CH.shape[0]):
+        t0 = CH[r, CH_T0]
+        if t0 > t_seg:
+            continue
+        t1 = CH[r, CH_T1]
+        if t1 > t0:
+            s = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+            PW[int(CH[r, CH_SLOT])] = CH[r, CH_V0] + (CH[r, CH_V1] - CH[r, CH_V0]) * s
+        else:
+            PW[int(CH[r, CH_SLOT])] = CH[r, CH_V1]
+    derive_into(PW)
+    return PW
+
+
+@jit(inline="always")
+def _has_ramps(CH):
+    for r in range(CH.shape[0]):  # noqa: SIM110 (numba compiles no generator expressions here)
+        if CH[r, CH_T1] > CH[r, CH_T0]:
+            return True
+    return False
+
+
 # --- the hybrid driver ----------------------------------------------------------------------------
 # the run's state: the integrator's slots first (model.rodas4), then the driver's
-S_T, S_TEND, S_RTOL, S_HMAX, S_SEG0, N_S = range(N_S_RODAS, N_S_RODAS + 6)
-J_MODE, J_K, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_WRITTEN, J_ATTEMPTS, N_J = range(
-    N_J_RODAS, N_J_RODAS + 10
+S_T, S_TEND, S_RTOL, S_HMAX, S_SEG0, S_TSEG, N_S = range(N_S_RODAS, N_S_RODAS + 7)
+J_MODE, J_K, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_WRITTEN, J_ATTEMPTS, J_NBREAK, N_J = range(
+    N_J_RODAS, N_J_RODAS + 11
 )
 ST_RUNNING, ST_DONE, ST_CHUNK, ST_FAILED, ST_CHATTER, ST_MAXSTEPS = range(6)
 MAX_EVENTS = 2000
@@ -595,9 +639,11 @@ MAX_EVENTS = 2000
 
 @jit(inline="always")
 def _mode_rhs(t, x, data, out):
-    """The right-hand side in the segment's mode, as :func:`model.rodas4.step` calls it."""
-    J, P, th_grid, y_grid, iff_grid, times, values = data
-    rhs_into(t, x, J[J_MODE], P, th_grid, y_grid, iff_grid, times, values, out)
+    """The right-hand side in the segment's mode with the segment's changes, as
+    :func:`model.rodas4.step` calls it."""
+    J, S, P, PW, CH, th_grid, y_grid, iff_grid, times, values = data
+    Pt = params_at(t, S[S_TSEG], P, CH, PW)
+    rhs_into(t, x, J[J_MODE], Pt, th_grid, y_grid, iff_grid, times, values, out)
 
 
 @jit(inline="always")
@@ -663,7 +709,7 @@ def _step_to_try(S, P):
 
 
 @jit(inline="always")
-def _locate(ev, t, h, g0, P, th_grid, y_grid, W):
+def _locate(ev, t, h, g0, S, P, PW, CH, th_grid, y_grid, W):
     """Event ev's time in the step (t, t + h), by bisection on the dense output."""
     xi = W[XI]
     a, b = 0.0, 1.0
@@ -673,7 +719,7 @@ def _locate(ev, t, h, g0, P, th_grid, y_grid, W):
             break
         m = 0.5 * (a + b)
         dense(m, W, xi)
-        gm = guard(ev, xi, P, th_grid, y_grid)
+        gm = guard(ev, xi, params_at(t + m * h, S[S_TSEG], P, CH, PW), th_grid, y_grid)
         if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
             a, ga = m, gm
         else:
@@ -682,18 +728,19 @@ def _locate(ev, t, h, g0, P, th_grid, y_grid, W):
 
 
 @jit(inline="always")
-def _first_event(t, h, mode, x, P, th_grid, y_grid, W):
+def _first_event(t, h, J, S, x, P, PW, CH, th_grid, y_grid, W):
     """The first event of the mode in the step from (t, x) to W[XN]: (time, ev), ev = -1 for none."""
+    mode = J[J_MODE]
     hit_t = math.inf
     hit = -1
     for ev in range(EV_MODE.shape[0]):
         if EV_MODE[ev] != mode:
             continue
-        g0 = guard(ev, x, P, th_grid, y_grid)
-        g1 = guard(ev, W[XN], P, th_grid, y_grid)
+        g0 = guard(ev, x, params_at(t, S[S_TSEG], P, CH, PW), th_grid, y_grid)
+        g1 = guard(ev, W[XN], params_at(t + h, S[S_TSEG], P, CH, PW), th_grid, y_grid)
         if not _crossed(g0, g1, EV_DIR[ev]):
             continue
-        tr = t if g0 == 0.0 else _locate(ev, t, h, g0, P, th_grid, y_grid, W)
+        tr = t if g0 == 0.0 else _locate(ev, t, h, g0, S, P, PW, CH, th_grid, y_grid, W)
         if tr < hit_t:
             hit_t = tr
             hit = ev
@@ -718,9 +765,12 @@ def _write_samples(J, t, h, t_stop, exact, t_eval, X_out, W):
 
 
 @jit(inline="always")
-def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_kind):
+def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_kind, BR):
     """Reset the state at event ``ev`` (model.hybrid.EVENTS), switch the mode, log the event,
-    start a new segment."""
+    start a new segment (``P``: the parameters at the event)."""
+    if J[J_NBREAK] < BR.shape[0] and BR[J[J_NBREAK]] == hit_t:  # a change's onset at that instant
+        S[S_TSEG] = hit_t
+        J[J_NBREAK] += 1
     xe = W[XI]
     dense((hit_t - t) / h, W, xe)
     J[J_STALL] = J[J_STALL] + 1 if hit_t - S[S_SEG0] < STALL_TIME else 0
@@ -741,21 +791,55 @@ def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_ki
     restart(S, J, h)
 
 
+@jit(inline="always")
+def _time_event(S, J, x, tb, t, h, W):
+    """A change's onset or a ramp's end within the step: the state there, the next segment's
+    changes, the step history forgotten (the right-hand side jumps or kinks there)."""
+    if tb == t + h:
+        _put_state(x, W[XN])
+    else:
+        dense((tb - t) / h, W, x)
+    S[S_T] = tb
+    S[S_TSEG] = tb
+    J[J_NBREAK] += 1
+    restart(S, J, h)
+
+
+@jit(inline="always")
+def _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W):
+    """What the accepted step t -> t + h ends in: an event, a change's time event, or its end;
+    its output samples up to there."""
+    hit_t, hit = _first_event(t, h, J, S, x, P, PW, CH, th_grid, y_grid, W)
+    tb = BR[J[J_NBREAK]] if J[J_NBREAK] < BR.shape[0] else math.inf
+    if hit >= 0 and hit_t <= tb:
+        _write_samples(J, t, h, hit_t, False, t_eval, X_out, W)
+        Pe = params_at(hit_t, S[S_TSEG], P, CH, PW)
+        _terminal_event(S, J, x, hit_t, hit, t, h, Pe, th_grid, y_grid, W, ev_t, ev_kind, BR)
+    elif tb <= t + h:
+        _write_samples(J, t, h, tb, True, t_eval, X_out, W)
+        _time_event(S, J, x, tb, t, h, W)
+    else:
+        _write_samples(J, t, h, t + h, True, t_eval, X_out, W)
+        S[S_T] = t + h
+        _put_state(x, W[XN])
+
+
 @jit()
 def integrate_chunk(
-    S, J, x, atol, t_eval, X_out, ev_t, ev_kind, P, th_grid, y_grid, iff_grid, times, values, W, piv, skip,
-    max_samples, max_steps,
+    S, J, x, atol, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, iff_grid, times, values,
+    W, piv, skip, max_samples, max_steps,
 ):  # fmt: skip
     """Advance the hybrid integration, writing samples of ``t_eval`` into ``X_out`` (5, n).
 
     Stops at the end of the run, or once ``max_samples`` new samples are written (after a whole
     step, so that resuming from ``S``, ``J``, ``x`` continues the same steps). Events are logged
-    into ``ev_t`` / ``ev_kind`` (indices into :data:`model.hybrid.EVENT_NAMES`). ``W``, ``piv``,
-    ``skip`` are the integrator's work arrays (:func:`model.rodas4.workspace`). Returns the
+    into ``ev_t`` / ``ev_kind`` (rows of :data:`model.hybrid.EVENTS`). ``CH``, ``BR``: the run's
+    changes and their time events (:func:`pack_schedule`; ``PW`` a work copy of P); ``W``,
+    ``piv``, ``skip``: the integrator's work arrays (:func:`model.rodas4.workspace`). Returns the
     status in ``J[J_STATUS]``.
     """
-    data = (J, P, th_grid, y_grid, iff_grid, times, values)
-    time_dependent = P[I_TIMEDEP] > 0.5
+    data = (J, S, P, PW, CH, th_grid, y_grid, iff_grid, times, values)
+    time_dependent = P[I_TIMEDEP] > 0.5 or _has_ramps(CH)
     J[J_STATUS] = ST_RUNNING
     J[J_WRITTEN] = 0
     J[J_ATTEMPTS] = 0
@@ -768,7 +852,7 @@ def integrate_chunk(
             J[J_STATUS] = status
             return
         t = S[S_T]
-        _zero_columns(J, P, skip)
+        _zero_columns(J, params_at(t, S[S_TSEG], P, CH, PW), skip)
         left = max_steps - J[J_ATTEMPTS]
         outcome, h, made = rodas_step(
             _mode_rhs, data, S, J, t, x, _step_to_try(S, P), atol, S[S_RTOL], skip, time_dependent, left,
@@ -778,13 +862,7 @@ def integrate_chunk(
         if outcome != STEP_OK:
             J[J_STATUS] = ST_FAILED if outcome == STEP_TOO_SMALL else ST_MAXSTEPS
             return
-        hit_t, hit = _first_event(t, h, J[J_MODE], x, P, th_grid, y_grid, W)
-        _write_samples(J, t, h, hit_t if hit >= 0 else t + h, hit < 0, t_eval, X_out, W)
-        if hit < 0:
-            S[S_T] = t + h
-            _put_state(x, W[XN])
-        else:
-            _terminal_event(S, J, x, hit_t, hit, t, h, P, th_grid, y_grid, W, ev_t, ev_kind)
+        _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W)
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------
@@ -854,6 +932,10 @@ class CompiledRun:
         self.ev_t = np.zeros(MAX_EVENTS)
         self.ev_kind = np.zeros(MAX_EVENTS, dtype=np.int64)
         self.W, self.piv, self.skip = workspace(5)
+        self.CH, self.BR = ctx.packed_schedule
+        self.PW = np.empty_like(self.P)
+        self.S[S_TSEG] = t0  # the changes with onsets up to the start act from it
+        self.J[J_NBREAK] = int(np.searchsorted(self.BR, t0, side="right"))
         self.done = False
 
     @property
@@ -864,7 +946,8 @@ class CompiledRun:
         k0 = int(self.J[J_K])
         integrate_chunk(
             self.S, self.J, self.x, self.atol, self.t_eval, self.X, self.ev_t, self.ev_kind,
-            self.P, self.th, self.yg, self.iff, self.times, self.values, self.W, self.piv, self.skip,
+            self.P, self.PW, self.CH, self.BR, self.th, self.yg, self.iff, self.times, self.values,
+            self.W, self.piv, self.skip,
             max_samples, max_steps,
         )  # fmt: skip
         st = int(self.J[J_STATUS])

@@ -21,6 +21,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from .inputs import Change, check_changes
 from .kinds import Law, ProfileOf, ProfileShape, ScenarioKind, law_for, required_fields
 from .params import DEG, _Physical, _q, _range_text, field_meta
 from .units import UnitError, to_si
@@ -189,6 +190,11 @@ class Scenario(_Physical):
     profile: Profile | None = None
     controller: Controller = Field(default_factory=Controller)
     solver: Solver = Field(default_factory=Solver)
+    changes: list[Change] = Field(
+        default_factory=list,
+        description="Parameters (or the current) that step or ramp during the run: "
+        "[{param, at, until?, to}], see model.inputs. None by default.",
+    )
 
     @model_validator(mode="after")
     def _check_kind(self) -> Scenario:
@@ -197,6 +203,7 @@ class Scenario(_Physical):
                 meta = field_meta(Scenario, name)
                 what = f"allowed range {_range_text(meta)}" if meta else "an object"
                 raise ValueError(f"{self.kind} needs '{name}' ({what})")
+        check_changes(self.changes)
         return self
 
     @property

@@ -10,12 +10,28 @@ inelastic (v = 0). On a stop the mechanical states are frozen and only the pneum
 controller) evolve, until the net force away from the stop exceeds the static friction (a second
 event). The piston therefore never passes through a stop, and no stiff contact spring is needed.
 The smooth friction (tanh with a 5 mm/s scale) keeps the equations stiff (a pole near -5e3 1/s).
+The modes and their events are the tables of :mod:`model.hybrid`; :func:`initial_mode` gives the
+mode of a piston at rest, :func:`guard` an event's function.
 
-Two integrators run the same hybrid logic. The default, ``Rodas4``, is the compiled path of
-:mod:`model.compiled` (numba twins of the component functions, tested against them, and a RODAS4
-Rosenbrock integrator): a 3 s run takes about a millisecond. ``LSODA``, ``Radau``, ``BDF``,
-``RK45`` and ``DOP853`` step scipy's integrators over :func:`rhs`, the reference form (the
-accuracy tests compare the two).
+Two integrators run the same hybrid logic, each in one place. The default, ``Rodas4``, is the
+compiled path of :mod:`model.compiled` (numba twins of the component functions, tested against
+them, and the RODAS4 integrator of :mod:`model.rodas4`): a 3 s run takes about half a
+millisecond. ``LSODA``, ``Radau``, ``BDF``, ``RK45`` and ``DOP853`` step scipy's integrators over
+:func:`rhs`, the reference form, in :class:`ScipyRun` (the accuracy tests compare the two).
+:func:`simulate` and :func:`iter_simulation` run either from the initial state; :func:`advance`
+steps a hybrid state over an interval on either path (live sessions, co-simulation).
+
+Inputs that change during a run
+-------------------------------
+``Scenario.changes`` steps or ramps parameters (and the current) at onset times, and
+:func:`set_inputs` sets inputs from outside between two calls of :func:`advance` (as a step at the
+present time): one mechanism, :mod:`model.inputs`, on both paths. The scipy path applies a
+change with ``model_copy(update=...)`` (:func:`context_at`), the compiled path with a table of
+rows applied to a work copy of its parameter vector (:func:`model.compiled.params_at`), only when
+the table is not empty. An onset is a time event: the step across it is computed with the values
+before it, the state at the onset comes from its dense output and the integration restarts
+there, so a run is identical to the unchanged one up to the onset; a run without changes gives
+exactly the numbers it gave before the mechanism existed.
 """
 
 from __future__ import annotations
@@ -23,7 +39,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Generator, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 from typing import Any, get_args
 
@@ -48,9 +64,10 @@ from .hybrid import (
     STALL_TIME,
     events_of,
 )
+from .inputs import SCENARIO_INPUTS, Change, Schedule, schedule
 from .linkage import check_assembly, dy_dtheta, y_of_theta
 from .metrics import step_metrics
-from .params import ServoParams
+from .params import ServoParams, error_line
 from .results import METRIC_SERIES, SimResult
 from .scenario import COMPILED_METHOD, Profile, Scenario, SolverMethod
 from .torque_motor import armature_rate, current_for_gap, gap
@@ -89,6 +106,58 @@ class Context:
     def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The compiled path's parameter vector and profile table (:func:`compiled.pack`), once."""
         return compiled.pack(self)
+
+    @cached_property
+    def schedule(self) -> Schedule:
+        """The run's changes (:mod:`model.inputs`), as both paths apply them."""
+        return schedule(self.p, self.sc)
+
+    @cached_property
+    def variants(self) -> dict[tuple[tuple[str, float], ...], Context]:
+        """The contexts with changed values (:func:`context_at`), made once each."""
+        return {}
+
+    @cached_property
+    def packed_schedule(self) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled path's table of the changes and its time events (:func:`compiled.pack_schedule`)."""
+        return compiled.pack_schedule(self.schedule)
+
+
+def context_at(ctx: Context, t: float, t_seg: float | None = None) -> Context:
+    """The context with the run's changes applied at time t, in the segment that began at
+    ``t_seg`` (default t): the parameters by ``model_copy(update=...)``, the static friction
+    with them; the tables (linkage, feed-forward) stay those of the run's start. ``ctx`` itself
+    where nothing has changed."""
+    values = ctx.schedule.values_at(t, t if t_seg is None else t_seg)
+    if not values:
+        return ctx
+    key = tuple(sorted(values.items()))
+    out = ctx.variants.get(key)
+    if out is None:
+        params = {k: v for k, v in values.items() if k not in SCENARIO_INPUTS}
+        inputs = {k: v for k, v in values.items() if k in SCENARIO_INPUTS}
+        p = ctx.p.model_copy(update=params) if params else ctx.p
+        sc = ctx.sc.model_copy(update=inputs) if inputs else ctx.sc
+        out = ctx.variants[key] = replace(ctx, p=p, sc=sc, f_static=float(static_friction(p)))
+    return out
+
+
+def set_inputs(ctx: Context, t: float, **values: Any) -> Context:
+    """``ctx`` with inputs set from outside at time t (a co-simulation between two calls of
+    :func:`advance`): each becomes a step change at t (:mod:`model.inputs`) that replaces the
+    input's earlier and later changes. Values are SI or strings with units, validated.
+
+    >>> ctx = make_context(ServoParams(), Scenario(kind="current_step", current="10 mA"))
+    >>> round(set_inputs(ctx, 0.5, p1="150 kPa", current="20 mA").schedule.values_at(1, 1)["p1"])
+    150000
+    """
+    kept = [c for c in ctx.sc.changes if c.param not in values]
+    new = [Change(param=k, at=t, to=v) for k, v in values.items()]
+    try:
+        sc = Scenario.model_validate({**ctx.sc.model_dump(), "changes": [*kept, *new]})
+    except ValueError as exc:
+        raise ModelError(error_line(exc)) from None
+    return replace(ctx, sc=sc)
 
 
 def feedforward_current(theta: Any, p: ServoParams) -> Any:
@@ -295,13 +364,14 @@ def initial_state(ctx: Context) -> np.ndarray:
     return np.array([p2, float(y_of_theta(th, p)), 0.0, 0.0, sc.initial_current])
 
 
-def _events(ctx: Context, mode: int) -> list[Callable[..., float]]:
-    """scipy event functions for the events watched in ``mode`` (terminal, with their direction)."""
+def _events(at: Callable[[float], Context], mode: int) -> list[Callable[..., float]]:
+    """scipy event functions for the events watched in ``mode`` (terminal, with their direction);
+    ``at(t)`` is the context at time t."""
     out = []
     for ev in events_of(mode):
 
         def g(t: float, x: np.ndarray, _ev: int = ev) -> float:
-            return guard(_ev, x, ctx)
+            return guard(_ev, x, at(t))
 
         g.terminal, g.direction, g.row = True, EVENTS[ev].direction, ev  # type: ignore[attr-defined]
         out.append(g)
@@ -375,6 +445,8 @@ class ScipyRun:
         self._h0 = h if h is not None and h > 0 else None
         self.k = 0  # next output sample
         self.nfev = self.segments = self.stalls = 0
+        self._breaks = [b for b in ctx.schedule.breaks if b > t0]  # the changes' time events ahead
+        self._t_seg = t0  # the last time event passed: the changes with onsets up to it act
         self._events: list[dict[str, Any]] = []
         self._buf_t: list[float] = []
         self._buf_x: list[np.ndarray] = []
@@ -395,6 +467,10 @@ class ScipyRun:
     def stats(self) -> dict[str, int]:
         return {"nfev": int(self.nfev), "segments": self.segments}
 
+    def _ctx(self, t: float) -> Context:
+        """The context at time t in the present segment (the run's changes applied)."""
+        return context_at(self.ctx, t, self._t_seg)
+
     def _emit(self, upto: float, dense: Any, exact: tuple[float, np.ndarray] | None = None) -> None:
         """Buffer the output samples up to ``upto`` from the dense output (or the exact state)."""
         t_eval = self.t_eval
@@ -407,10 +483,10 @@ class ScipyRun:
 
     def _solver(self) -> Any:
         ctx, sv = self.ctx, self.ctx.sc.solver
-        mode = self.mode
+        mode, at = self.mode, self._ctx
 
         def fun(t: float, xx: np.ndarray) -> np.ndarray:
-            return rhs(t, xx, ctx, mode)
+            return rhs(t, xx, at(t), mode)
 
         options: dict[str, Any] = {"rtol": sv.rtol, "atol": _atol(ctx)}
         if sv.max_step is not None:
@@ -423,19 +499,27 @@ class ScipyRun:
     def _integrate(self) -> Iterator[None]:
         """The segments until the end: yields after each step (the driver of :meth:`advance`)."""
         t_end = float(self.t_eval[-1])
+        new_segment = True
         while self.t < t_end:
-            self.segments += 1
-            if self.segments > MAX_SEGMENTS or self.stalls > MAX_STALLS:
-                raise ModelError(_CHATTER)
-            hit = yield from self._segment()
-            if hit is None:
+            if new_segment:  # a hybrid segment (a change's time event continues the segment)
+                self.segments += 1
+                if self.segments > MAX_SEGMENTS or self.stalls > MAX_STALLS:
+                    raise ModelError(_CHATTER)
+            end = yield from self._segment()
+            if end is None:
                 break
-            self._terminal_event(*hit)
+            t_hit, row, dense, exact = end
+            new_segment = row >= 0
+            if new_segment:
+                self._terminal_event(t_hit, row, dense)
+            else:
+                self._time_event(t_hit, dense, exact)
 
-    def _segment(self) -> Generator[None, None, tuple[float, int, Any] | None]:
-        """One segment in the present mode: (event time, which, dense output), or None at the end."""
+    def _segment(self) -> Generator[None, None, tuple[float, int, Any, Any] | None]:
+        """One solver run in the present mode until an event ``(t, row, dense output, None)``, a
+        change's time event ``(t, -1, dense output, (t_step_end, x_step_end))``, or the end (None)."""
         solver = self._solver()
-        evs = _events(self.ctx, self.mode)
+        evs = _events(self._ctx, self.mode)
         self._emit(self.t, None, (self.t, self.x.copy()))
         g = [e(self.t, self.x) for e in evs]
         try:
@@ -446,9 +530,12 @@ class ScipyRun:
                 g_new = [e(solver.t, solver.y) for e in evs]
                 hit = self._first_root(evs, g, g_new, t_old, solver.t, dense)
                 g = g_new
+                if self._breaks and self._breaks[0] <= solver.t and (hit is None or self._breaks[0] < hit[0]):
+                    hit = (self._breaks[0], -1)
                 if hit is not None:
-                    self._emit(hit[0], dense)
-                    return hit[0], hit[1], dense
+                    exact = (solver.t, solver.y.copy()) if hit[1] < 0 else None  # a time event
+                    self._emit(hit[0], dense, exact)
+                    return hit[0], hit[1], dense, exact
                 self._emit(solver.t, dense, (solver.t, solver.y.copy()))
                 yield
             self.t, self.x = float(solver.t), np.asarray(solver.y, dtype=float).copy()
@@ -456,6 +543,12 @@ class ScipyRun:
         finally:
             self.nfev += solver.nfev
             self.h = solver.step_size if solver.step_size else self.h
+
+    def _time_event(self, tb: float, dense: Any, exact: tuple[float, np.ndarray]) -> None:
+        """A change's onset or a ramp's end: the state there, and the changes of the new segment."""
+        self.x = exact[1] if tb == exact[0] else np.asarray(dense(tb), dtype=float).copy()
+        self.t = self._t_seg = tb
+        self._breaks.pop(0)
 
     def _step(self, solver: Any) -> None:
         solver.step()
@@ -491,8 +584,10 @@ class ScipyRun:
             xe[1] = e.impact * self.ctx.stroke
             xe[2] = 0.0
         self._events.append({"t": te, "event": e.name})
-        self.mode = e.to if e.to != REST else initial_mode(xe, self.ctx)
+        self.mode = e.to if e.to != REST else initial_mode(xe, self._ctx(te))
         self.t, self.x = te, xe
+        if self._breaks and self._breaks[0] == te:  # a change's time event at the same instant
+            self._t_seg = self._breaks.pop(0)
 
 
 _COMPILED_STATUS = {
@@ -575,8 +670,8 @@ def _iterate(
     deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
     if deadline is not None:
         chunk = min(chunk, 2000)  # look at the clock now and then
-    x = initial_state(ctx)
-    run = _run(ctx, x, initial_mode(x, ctx), t_eval, method=method, deadline=deadline)
+    x = initial_state(context_at(ctx, 0.0))
+    run = _run(ctx, x, initial_mode(x, context_at(ctx, 0.0)), t_eval, method=method, deadline=deadline)
     n_events = 0
     while not run.done:
         t, X = run.advance(chunk)
@@ -661,7 +756,19 @@ def warm_up() -> None:
 
 
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
-    """Every named series from the states, evaluated with the same functions as the ODE."""
+    """Every named series from the states, evaluated with the same functions as the ODE (and
+    with the run's changes in effect at each sample)."""
+    if ctx.schedule.rows:
+        parts = [_series(t[k : k + 1], X[:, k : k + 1], context_at(ctx, float(t[k]))) for k in range(t.size)]
+        return (
+            {name: np.concatenate([s[name] for s in parts]) for name in parts[0]}
+            if parts
+            else _series(t, X, ctx)
+        )
+    return _series(t, X, ctx)
+
+
+def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
     p = ctx.p
     p2, y, v = X[0], X[1], X[2]
     theta = ctx.theta(y)
@@ -688,8 +795,8 @@ def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.
     P, times, values = ctx.packed
     out = np.empty((8, t.size))
     compiled.series_into(
-        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P,
-        ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, np.empty(5), out,
+        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P, np.empty_like(P),
+        ctx.packed_schedule[0], ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, np.empty(5), out,
     )  # fmt: skip
     q1, q2, x1, current, theta, f, m, sp = out
     return {
