@@ -127,7 +127,7 @@ def linearize(p: ServoParams, theta: float) -> Linearisation:
     x0 = np.array([p2, float(y_of_theta(theta, p)), 0.0, 0.0, i0])
 
     def f(x: np.ndarray, u: float) -> np.ndarray:
-        sc_u = Scenario(kind="current_step", current=min(max(u, 0.0), 0.1))
+        sc_u = Scenario(kind="current_step", current=min(max(u, 0.0), p.i_max))
         c = replace(ctx, sc=sc_u)  # the same tables, another input current
         return rhs(0.0, x, c, FREE)[idx]
 

@@ -23,12 +23,13 @@ from pydantic import Field, field_validator, model_validator
 
 from .inputs import Change, check_changes
 from .kinds import Law, ProfileOf, ProfileShape, ScenarioKind, law_for, required_fields
-from .params import DEG, _Physical, _q, _range_text, field_meta
+from .params import DEG, ServoParams, _Physical, _q, _range_text, field_meta
 from .units import UnitError, to_si
 
 SolverMethod = Literal["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"]
 COMPILED_METHOD = "Rodas4"  # the compiled path (model.compiled); the others are scipy's
 StartKind = Literal["unpressurised", "equilibrium"]
+I_MAX_LIMIT: float = field_meta(ServoParams, "i_max")["maximum"]  # A, a current profile's ceiling
 
 
 class Controller(_Physical):
@@ -131,8 +132,8 @@ class Profile(_Physical):
                 raise ValueError("profile.times and profile.values need the same, non-zero length")
             if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
                 raise ValueError("profile.times must increase")
-        lim = (0.0, 0.2) if self.of == "current" else (0.0, math.pi / 2)
-        disp = "0 .. 200 mA" if self.of == "current" else "0 .. 90 deg"
+        lim = (0.0, I_MAX_LIMIT) if self.of == "current" else (0.0, math.pi / 2)
+        disp = f"0 .. {I_MAX_LIMIT * 1e3:g} mA (the largest i_max)" if self.of == "current" else "0 .. 90 deg"
         vals = {"start": self.start, "end": self.end}
         if self.shape == "sine":
             vals = {
@@ -141,9 +142,12 @@ class Profile(_Physical):
             }
         if self.shape == "table":
             vals = {f"values[{j}]": v for j, v in enumerate(self.values)}
+        shown = (1e3, "mA") if self.of == "current" else (1.0 / DEG, "deg")
         for name, v in vals.items():
             if not (math.isfinite(v) and lim[0] - 1e-12 <= v <= lim[1] + 1e-12):
-                raise ValueError(f"profile.{name} = {v:g} is outside the allowed range {disp}")
+                raise ValueError(
+                    f"profile.{name} = {v * shown[0]:g} {shown[1]} is outside the allowed range {disp}"
+                )
         return self
 
 
