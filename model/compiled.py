@@ -41,9 +41,12 @@ integrator and the driver can be split into functions. The small functions are
 ``inline="always"`` (numba copies them into their callers) and ``rhs_into`` is ``forceinline``
 (LLVM inlines it into the integrator's four places: the value, the Jacobian, the time
 derivative and the stage loop); the stages are one loop over the coefficient tables so that the
-right-hand side appears once there. ``series_into`` and ``static_pressure`` stay plain entry
-points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages, compiled
-seven times longer for the same speed.
+right-hand side appears once there. What runs rarely (an event's location and reset, a new
+segment, a change's time event, the changes applied to P) is a plain compiled call instead,
+which without reference counts costs next to nothing and keeps the first compilation short (about
+20 s here; every inlined copy is compiled again). ``series_into`` and ``static_pressure`` stay
+plain entry points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages,
+compiled seven times longer for the same speed.
 """
 
 from __future__ import annotations
@@ -549,7 +552,7 @@ def guard(ev, x, P, th_grid, y_grid):
     return g + c[2] * P[I_STROKE] + c[3] * P[I_FSTATIC]
 
 
-@jit(inline="always")
+@jit()
 def initial_mode(x, P, th_grid, y_grid):
     """Twin of :func:`model.system.initial_mode`: the mode of a piston at rest at x."""
     for m in range(MODE_MOVES.shape[0]):
@@ -603,6 +606,13 @@ def params_at(t, t_seg, P, CH, PW):
     overriding an earlier one), in ``PW``; P itself where there are no changes."""
     if CH.shape[0] == 0:
         return P
+    _apply_changes(t, t_seg, P, CH, PW)
+    return PW
+
+
+@jit()
+def _apply_changes(t, t_seg, P, CH, PW):
+    # out of line: compiled once, not into each of the places that ask for the parameters
     for i in range(P.shape[0]):
         PW[i] = P[i]
     for r in range(CH.shape[0]):
@@ -616,7 +626,6 @@ def params_at(t, t_seg, P, CH, PW):
         else:
             PW[int(CH[r, CH_SLOT])] = CH[r, CH_V1]
     derive_into(PW)
-    return PW
 
 
 @jit(inline="always")
@@ -670,7 +679,7 @@ def _zero_columns(J, P, skip):
     skip[4] = P[I_TAUTM] <= 0.0
 
 
-@jit(inline="always")
+@jit()
 def _start_segment(S, J, x, t_eval, X_out):
     """A segment starts at S_T: its first samples, and the chatter guard (False: it chatters)."""
     J[J_NEWSEG] = 0
@@ -708,7 +717,7 @@ def _step_to_try(S, P):
     return h
 
 
-@jit(inline="always")
+@jit()
 def _locate(ev, t, h, g0, S, P, PW, CH, th_grid, y_grid, W):
     """Event ev's time in the step (t, t + h), by bisection on the dense output."""
     xi = W[XI]
@@ -764,7 +773,7 @@ def _write_samples(J, t, h, t_stop, exact, t_eval, X_out, W):
         J[J_WRITTEN] += 1
 
 
-@jit(inline="always")
+@jit()
 def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_kind, BR):
     """Reset the state at event ``ev`` (model.hybrid.EVENTS), switch the mode, log the event,
     start a new segment (``P``: the parameters at the event)."""
@@ -791,7 +800,7 @@ def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_ki
     restart(S, J, h)
 
 
-@jit(inline="always")
+@jit()
 def _time_event(S, J, x, tb, t, h, W):
     """A change's onset or a ramp's end within the step: the state there, the next segment's
     changes, the step history forgotten (the right-hand side jumps or kinks there)."""
