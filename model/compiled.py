@@ -9,142 +9,283 @@ parameter vector ``P`` (indices ``I_*``), one twin per component function, named
 tested against it function by function (``tests/test_fast_accuracy.py``). Change the physics in
 its module first, then here; the tests fail until both agree.
 
-The integrator
---------------
-RODAS4 (Hairer & Wanner, *Solving ODEs II*, section IV.7): a 6-stage, L-stable, stiffly accurate
-Rosenbrock method of order 4 with an embedded order-3 solution for the error and an order-3 dense
-output. It needs one Jacobian (finite differences) and one 5x5 LU per step and no Newton
-iteration, which suits this small, stiff system (the smoothed Coulomb friction gives a pole near
--5e3 1/s). The hybrid logic is the one of :mod:`model.system`: off the stops the full Eq. 9 and a
-terminal event at y = 0 or y = stroke (inelastic impact), on a stop the mechanics frozen until the
-net force exceeds the static friction; events are located on the dense output to 1e-12 s. A run
-can stop after a number of output samples and resume from its saved state exactly as if it had
-not stopped, so chunked streams equal whole runs.
+The hybrid driver
+-----------------
+:func:`integrate_chunk` steps the integrator of :mod:`model.rodas4` (RODAS4, the method alone)
+over :func:`rhs_into` and keeps the hybrid logic of :mod:`model.system`: off the stops the full
+Eq. 9 and a terminal event at y = 0 or y = stroke (inelastic impact), on a stop the mechanics
+frozen until the net force exceeds the static friction; events are located on the step's dense
+output to :data:`model.hybrid.EVENT_TOL`. A run can stop after a number of output samples and
+resume from its saved state exactly as if it had not stopped, so chunked streams equal whole
+runs. The segments, the events and the samples are here and nowhere else on this path.
 
-Everything is ``cache=True``: the first import after installation compiles (tens of seconds) and
-writes the machine code next to this file (or to ``NUMBA_CACHE_DIR``); later processes load it.
+The parameter vector
+--------------------
+``P`` is one flat float array; its layout is the table below (:class:`SlotTable`): each line
+declares a slot, returns its index (the ``I_*`` names, plain integers that numba folds into the
+code) and says where the value comes from, a ServoParams field, a value derived from those by
+:func:`derive_into`, or a value of the scenario and its context. :func:`pack_params` and
+:func:`pack` fill ``P`` from the same table, and the import fails, naming the field, if
+ServoParams has a field that is neither packed nor listed in ``_NOT_PACKED`` with the reason.
 
-Calls between compiled functions cost: each array argument travels as a struct of seven words
-with an atomic reference count taken and dropped around the call, and LLVM cannot optimise
-across it. So the small functions are ``inline="always"`` (numba copies them into their
-callers: the components and the LU, about 20 % of a run) and ``rhs_into`` is ``forceinline``
-(LLVM inlines it into the integrator's four places: the Jacobian, the time derivative and the
-stage loop, another 10 %); the stages are one loop over the coefficient tables so that the
-right-hand side appears once there. ``series_into`` and ``static_pressure`` stay plain entry
-points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages, compiled
-seven times longer for the same speed.
+Everything is cached on disk (:func:`model._jit.jit`, ``njit(cache=True)`` with the cache keyed on
+all the compiled path's sources, see :mod:`model._jit`): the first import after a change
+compiles (tens of seconds), later processes load the machine code.
+
+Speed. Everything runs without numba's reference counting (``_nrt=False``, see
+:mod:`model._jit`): the compiled path allocates nothing, its callers (:class:`CompiledRun`,
+:func:`model.system.series_compiled`) pass every array it works in. With reference counting each
+array handed to a helper took an atomic increment and decrement that LLVM cannot remove around
+branches, and those barriers were a third of a run; without it a helper costs nothing, so the
+integrator and the driver can be split into functions. The small functions are
+``inline="always"`` (numba copies them into their callers) and ``rhs_into`` is ``forceinline``
+(LLVM inlines it into the integrator's four places: the value, the Jacobian, the time
+derivative and the stage loop); the stages are one loop over the coefficient tables so that the
+right-hand side appears once there. What runs rarely (an event's location and reset, a new
+segment, a change's time event, the changes applied to P) is a plain compiled call instead,
+which without reference counts costs next to nothing and keeps the first compilation short (about
+20 s here; every inlined copy is compiled again). ``series_into`` and ``static_pressure`` stay
+plain entry points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages,
+compiled seven times longer for the same speed.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from numba import njit
+from pydantic import BaseModel
 
-# --- the parameter vector ----------------------------------------------------------------------
-(
-    I_P1,
-    I_P0,
-    I_T2,
-    I_TSUP,
-    I_C1,
-    I_K,
-    I_R,
-    I_D1,
-    I_D2,
-    I_LC0,
-    I_TMA,
-    I_TMB,
-    I_TMC,
-    I_TAUTM,
-    I_IMAX,
-    I_V,
-    I_POLY,
-    I_NPOLY,
-    I_A1,
-    I_A01,
-    I_MY,
-    I_KY,
-    I_PRELOAD,
-    I_BY,
-    I_STRIBECK,
-    I_FC,
-    I_FS,
-    I_VST,
-    I_VSM,
-    I_L1,
-    I_L2,
-    I_B0,
-    I_G0,
-    I_LA1,
-    I_LB1,
-    I_LC1,
-    I_LA2,
-    I_LB2,
-    I_LC2,
-    I_LA3,
-    I_LB3,
-    I_LC3,
-    I_LSCALE,
-    # scenario
-    I_KIND,
-    I_TARGET,
-    I_CURRENT,
-    I_I0,
-    I_TSTEP,
-    I_KP,
-    I_KI,
-    I_KD,
-    I_FF,
-    I_IFF,
-    I_PROF_SHAPE,
-    I_PROF_START,
-    I_PROF_END,
-    I_PROF_T0,
-    I_PROF_DUR,
-    I_PROF_OFF,
-    I_PROF_AMP,
-    I_PROF_FREQ,
-    # derived
-    I_STROKE,
-    I_FSTATIC,
-    I_RC,
-    I_E,
-    I_FFC,
-    I_KINV,
-    I_P1K,
-    I_P0K,
-    N_P,
-) = range(70)
+from ._jit import jit
+from .aero import RAD2DEG
+from .flow import P_FLOOR, PR_LAMINAR
+from .hybrid import (
+    EV_COEF,
+    EV_DIR,
+    EV_IMPACT,
+    EV_MODE,
+    EV_TO,
+    EVENT_NAMES,
+    EVENT_TOL,
+    FREE,
+    HIGH,  # noqa: F401 (the mode numbers, re-exported)
+    LOW,  # noqa: F401
+    MAX_SEGMENTS,
+    MAX_STALLS,
+    MODE_MOVES,
+    MODE_REST,
+    REST,
+    STALL_TIME,
+)
+from .kinds import (
+    LAW_ANGLE_STEP,
+    LAW_CURRENT_STEP,
+    LAW_FEEDFORWARD_STEP,
+    LAW_PROFILE_CURRENT,
+    SHAPE_RAMP,
+    SHAPE_SINE,
+    SHAPES,
+)
+from .linkage import ROOT_FLOOR
+from .params import ServoParams
+from .rodas4 import (
+    J_NFEV,
+    J_NREJ,
+    J_NSTEP,
+    S_H,
+    STEP_OK,
+    STEP_TOO_SMALL,
+    XI,
+    XN,
+    dense,
+    restart,
+    workspace,
+)
+from .rodas4 import N_J as N_J_RODAS
+from .rodas4 import N_S as N_S_RODAS
+from .rodas4 import step as rodas_step
 
-KIND_FF, KIND_CURRENT, KIND_ANGLE, KIND_PROF_CURRENT, KIND_PROF_SETPOINT = range(5)
-SHAPE_RAMP, SHAPE_SINE, SHAPE_TABLE = range(3)
-FREE, LOW, HIGH = 0, 1, 2
-RAD2DEG = 180.0 / math.pi
-PR_LAMINAR = 0.999  # as model.flow.PR_LAMINAR
+
+# --- the parameter vector P: one table -----------------------------------------------------------
+class SlotTable:
+    """The layout of ``P``: each slot's index, and where its value comes from.
+
+    Built one slot at a time below; each call returns the slot's index, so the ``I_*`` names the
+    compiled functions read (plain integers: numba folds them into the code) and the packing of
+    :func:`pack_params` and :func:`pack` come from the same lines. Sources: a
+    :class:`~model.params.ServoParams` field (``field``), a value computed from those slots by the
+    compiled :func:`derive_into` (``derived``), or a value of the scenario or of its
+    :class:`~model.system.Context` (``run``).
+    """
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.fields: dict[str, tuple[int, Callable[[Any], float]]] = {}
+        self.derived_slots: list[int] = []
+        self.run_slots: list[tuple[int, Callable[[Any], float]]] = []
+
+    def _new(self, name: str) -> int:
+        if name in self.names:
+            raise RuntimeError(f"model.compiled: slot {name!r} is declared twice")
+        self.names.append(name)
+        return len(self.names) - 1
+
+    def field(self, name: str, convert: Callable[[Any], float] = float) -> int:
+        """A ServoParams field, ``convert``-ed to a float (a choice to a flag, None to NaN)."""
+        i = self._new(name)
+        self.fields[name] = (i, convert)
+        return i
+
+    def derived(self, name: str) -> int:
+        """A value :func:`derive_into` computes from the field slots."""
+        i = self._new(name)
+        self.derived_slots.append(i)
+        return i
+
+    def run(self, name: str, source: Callable[[Any], float]) -> int:
+        """A value of the run: ``source(ctx)`` of its :class:`~model.system.Context`."""
+        i = self._new(name)
+        self.run_slots.append((i, source))
+        return i
+
+    def close(self, model: type[BaseModel], not_packed: dict[str, str]) -> int:
+        """Check that every field of ``model`` has a slot or a reason not to; the size of P."""
+        fields = set(model.model_fields)
+        missing = sorted(fields - set(self.fields) - set(not_packed))
+        stale = sorted((set(self.fields) | set(not_packed)) - fields)
+        if missing or stale:
+            raise RuntimeError(
+                "model.compiled's parameter vector is out of step with ServoParams: "
+                + (
+                    f"no slot for {', '.join(missing)} (add `I_X = _T.field(name)` to the table in "
+                    "model/compiled.py, or list it in _NOT_PACKED with the reason the compiled "
+                    "path does not need it); "
+                    if missing
+                    else ""
+                )
+                + (f"{', '.join(stale)} packed or listed but not a field" if stale else "")
+            )
+        return len(self.names)
+
+
+def _flag(value: str) -> Callable[[Any], float]:
+    return lambda v: float(v == value)
+
+
+def _nan_if_none(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _profile(name: str) -> Callable[[Any], float]:
+    return lambda ctx: 0.0 if ctx.sc.profile is None else float(getattr(ctx.sc.profile, name))
+
+
+_T = SlotTable()
+# ServoParams fields
+I_P1 = _T.field("p1")
+I_P0 = _T.field("p0")
+I_T2 = _T.field("T2")
+I_T0 = _T.field("T0", _nan_if_none)
+I_C1 = _T.field("C1")
+I_K = _T.field("k")
+I_R = _T.field("R")
+I_D1 = _T.field("d1")
+I_D2 = _T.field("d2")
+I_LC0 = _T.field("lc0")
+I_TMA = _T.field("tm_a0")
+I_TMB = _T.field("tm_b0")
+I_TMC = _T.field("tm_c0")
+I_TAUTM = _T.field("tau_tm")
+I_IMAX = _T.field("i_max")
+I_V = _T.field("V")
+I_POLY = _T.field("chamber", _flag("polytropic"))
+I_NPOLY = _T.field("n_poly")
+I_A1 = _T.field("A1")
+I_A01 = _T.field("A01")
+I_MY = _T.field("my")
+I_KY = _T.field("ky")
+I_PRELOAD = _T.field("preload")
+I_BY = _T.field("By")
+I_STRIBECK = _T.field("friction", _flag("stribeck"))
+I_FC = _T.field("Fc")
+I_FS = _T.field("Fs")
+I_VST = _T.field("v_stribeck")
+I_VSM = _T.field("v_smooth")
+I_L1 = _T.field("l1")
+I_L2 = _T.field("l2")
+I_B0 = _T.field("b0")
+I_G0 = _T.field("g0")
+I_LA1 = _T.field("a1")
+I_LB1 = _T.field("b1")
+I_LC1 = _T.field("c1")
+I_LA2 = _T.field("a2")
+I_LB2 = _T.field("b2")
+I_LC2 = _T.field("c2")
+I_LA3 = _T.field("a3")
+I_LB3 = _T.field("b3")
+I_LC3 = _T.field("c3")
+I_LSCALE = _T.field("load_scale")
+# derived from the fields (derive_into)
+I_TSUP = _T.derived("T_supply")  # ServoParams.T_supply
+I_RC = _T.derived("critical_ratio")  # of k
+I_E = _T.derived("pin_offset")  # l2 sin(b0) - l1 sin(g0), the linkage's lateral offset
+I_KINV = _T.derived("1/k")
+I_P1K = _T.derived("p1^(1/k)")
+I_P0K = _T.derived("p0^(1/k)")
+I_FSTATIC = _T.derived("static_friction")  # model.actuator.static_friction
+# the scenario and its context
+I_LAW = _T.run("law", lambda ctx: float(ctx.sc.law.number))  # model.kinds.LAWS
+I_CLOSED = _T.run("law.closed_loop", lambda ctx: float(ctx.sc.law.closed_loop))
+I_TIMEDEP = _T.run("law.time_dependent", lambda ctx: float(ctx.sc.law.time_dependent))
+I_HAS_TARGET = _T.run("law.has_target", lambda ctx: float(ctx.sc.law.has_target))
+I_TARGET = _T.run("target", lambda ctx: float(ctx.sc.target))
+I_CURRENT = _T.run("current", lambda ctx: _nan_if_none(ctx.sc.current))
+I_I0 = _T.run("initial_current", lambda ctx: float(ctx.sc.initial_current))
+I_TSTEP = _T.run("t_step", lambda ctx: float(ctx.sc.t_step))
+I_KP = _T.run("controller.kp", lambda ctx: float(ctx.sc.controller.kp))
+I_KI = _T.run("controller.ki", lambda ctx: float(ctx.sc.controller.ki))
+I_KD = _T.run("controller.kd", lambda ctx: float(ctx.sc.controller.kd))
+I_FF = _T.run("controller.feedforward", lambda ctx: float(ctx.sc.controller.feedforward))
+I_IFF = _T.run("i_ff_target", lambda ctx: float(ctx.i_ff_target))  # feed-forward of the target
+I_FFC = _T.run("ff_of_target", lambda ctx: _ff_of_target(ctx))
+I_STROKE = _T.run("stroke", lambda ctx: float(ctx.stroke))
+I_PROF_SHAPE = _T.run("profile.shape", lambda ctx: _shape_number(ctx.sc.profile))
+I_PROF_START = _T.run("profile.start", _profile("start"))
+I_PROF_END = _T.run("profile.end", _profile("end"))
+I_PROF_T0 = _T.run("profile.t0", _profile("t0"))
+I_PROF_DUR = _T.run("profile.duration", _profile("duration"))
+I_PROF_OFF = _T.run("profile.offset", _profile("offset"))
+I_PROF_AMP = _T.run("profile.amplitude", _profile("amplitude"))
+I_PROF_FREQ = _T.run("profile.frequency", _profile("frequency"))
+# fields the compiled path does not read, and why
+_NOT_PACKED = {
+    "stroke": "the stroke comes from the run's context (ctx.stroke = ServoParams.stroke_eff)",
+}
+N_P = _T.close(ServoParams, _NOT_PACKED)
 
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def critical_ratio(k):
     """Twin of :func:`model.flow.critical_ratio`."""
     return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _psi_of(r, a, k):
     # r^(2/k) - r^((k+1)/k) = a^2 - r a with a = r^(1/k): one power, or none if a is known
     return math.sqrt(max(2.0 * k / (k - 1.0) * (a * a - r * a), 0.0))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _psi_raw(r, k):
     return _psi_of(r, r ** (1.0 / k), k)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def flow_function(r, k, rc=-1.0, a=-1.0):
     """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio and ``a``
     r^(1/k), if the caller knows them."""
@@ -158,7 +299,7 @@ def flow_function(r, k, rc=-1.0, a=-1.0):
     return _psi_of(r, a, k) if a >= 0.0 else _psi_raw(r, k)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
     """Twin of :func:`model.flow.orifice_flow` (scalar); ``apa``, ``apb`` = pa^(1/k), pb^(1/k)
     if the caller knows them: (pd/pu)^(1/k) is then a division, not a power."""
@@ -166,18 +307,18 @@ def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
         pu, pd, tu, sgn, au, ad = pa, pb, ta, 1.0, apa, apb
     else:
         pu, pd, tu, sgn, au, ad = pb, pa, tb, -1.0, apb, apa
-    r = pd / max(pu, 1e-12)
-    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= 1e-12) else -1.0
+    r = pd / max(pu, P_FLOOR)
+    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= P_FLOOR) else -1.0
     return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc, a))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def root_k(p2, P):
     """p2^(1/k), which both orifices' pressure ratios share (-1: not defined, p2 <= 0)."""
     return p2 ** P[I_KINV] if p2 > 0.0 else -1.0
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def q_in(p2, P, b=-1.0):
     """Twin of :func:`model.flow.q_in`; ``b`` = :func:`root_k` of p2 if known."""
     area = math.pi * P[I_D1] ** 2 / 4.0
@@ -186,7 +327,7 @@ def q_in(p2, P, b=-1.0):
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def q_out(p2, x1, P, b=-1.0):
     """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`); ``b`` as in q_in."""
     area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
@@ -195,7 +336,7 @@ def q_out(p2, x1, P, b=-1.0):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@jit()
 def static_pressure(x1, P, iterations=80):
     """Twin of :func:`model.flow.static_pressure` (scalar bisection, same iterations)."""
     lo, hi = P[I_P0], P[I_P1]
@@ -209,13 +350,13 @@ def static_pressure(x1, P, iterations=80):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def gap(i, P):
     """Twin of :func:`model.torque_motor.gap`."""
     return max(P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]), 0.0)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def load_force(theta, P):
     """Twin of :func:`model.aero.load_force`."""
     td = theta * RAD2DEG
@@ -227,29 +368,29 @@ def load_force(theta, P):
     return P[I_LSCALE] * f
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def dy_dtheta(theta, P):
     """Twin of :func:`model.linkage.dy_dtheta`."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
     e = P[I_E]  # l2 sin(b0) - l1 sin(g0), the pin's lateral offset (pack_params)
     h = e - l2 * math.sin(theta + b0)
-    root = math.sqrt(max(l1**2 - h**2, 1e-30))
+    root = math.sqrt(max(l1**2 - h**2, ROOT_FLOOR))
     return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def spring_force(y, P):
     """Twin of :func:`model.actuator.spring_force`."""
     return P[I_KY] * y + P[I_PRELOAD]
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def drive_force(p2, y, theta, P):
     """Twin of :func:`model.actuator.drive_force`."""
     return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - load_force(theta, P)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def friction_force(v, P):
     """Twin of :func:`model.actuator.friction_force`."""
     sgn = math.tanh(v / P[I_VSM])
@@ -258,13 +399,13 @@ def friction_force(v, P):
     return P[I_FC] * sgn
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def acceleration(p2, y, v, theta, P):
     """Twin of :func:`model.actuator.acceleration`."""
     return (drive_force(p2, y, theta, P) - P[I_BY] * v - friction_force(v, P)) / P[I_MY]
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def profile_value(t, P, times, values):
     """Twin of :func:`model.system._profile_value` (scalar)."""
     shape = int(P[I_PROF_SHAPE])
@@ -281,7 +422,7 @@ def profile_value(t, P, times, values):
     return interp(t, times, values)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def interp(x, xp, fp):
     """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held)."""
     n = xp.shape[0]
@@ -302,24 +443,37 @@ def interp(x, xp, fp):
     return fp[lo] + (fp[hi] - fp[lo]) * ((x - xp[lo]) / dx)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
+def law_value(t, P, times, values):
+    """Twin of the laws of :func:`model.system.command` (``model.system._LAWS``): the setpoint
+    (NaN for none) and the current the law sets itself (NaN where the PID acts)."""
+    law = int(P[I_LAW])
+    before = t < P[I_TSTEP]
+    if law == LAW_FEEDFORWARD_STEP:
+        return P[I_TARGET], (P[I_I0] if before else P[I_IFF])
+    if law == LAW_ANGLE_STEP:
+        return P[I_TARGET], (P[I_I0] if before else math.nan)
+    if law == LAW_CURRENT_STEP:
+        return math.nan, (P[I_I0] if before else P[I_CURRENT])
+    if law == LAW_PROFILE_CURRENT:
+        return math.nan, profile_value(t, P, times, values)
+    return profile_value(t, P, times, values), math.nan  # LAW_PROFILE_SETPOINT
+
+
+@jit(inline="always")
 def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
     (current, setpoint, integrator rate)."""
-    kind = int(P[I_KIND])
-    before = t < P[I_TSTEP]
-    if kind == KIND_FF:
-        return (P[I_I0] if before else P[I_IFF]), P[I_TARGET], 0.0
-    if kind == KIND_CURRENT:
-        return (P[I_I0] if before else P[I_CURRENT]), math.nan, 0.0
-    if kind == KIND_PROF_CURRENT:
-        return profile_value(t, P, times, values), math.nan, 0.0
-    sp = P[I_TARGET] if kind == KIND_ANGLE else profile_value(t, P, times, values)
+    sp, i_set = law_value(t, P, times, values)
+    if P[I_CLOSED] < 0.5:
+        return i_set, sp, 0.0
+    if not math.isnan(i_set):
+        return i_set, sp, 0.0
     v, xi = x[2], x[3]
     e = sp - theta
     if P[I_FF] < 0.5:
         ff = 0.0
-    elif kind == KIND_ANGLE:
+    elif P[I_HAS_TARGET] > 0.5:
         ff = P[I_FFC]  # interp(target, th_grid, iff_grid), the same for the whole run (pack)
     else:
         ff = interp(sp, th_grid, iff_grid)
@@ -327,13 +481,10 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     i = min(max(u, 0.0), P[I_IMAX])
     windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
     dxi = 0.0 if (windup or P[I_KI] == 0.0) else e
-    if kind == KIND_ANGLE and before:
-        i = P[I_I0]
-        dxi = 0.0
     return i, sp, dxi
 
 
-@njit(cache=True, forceinline=True)
+@jit(forceinline=True)
 def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     """Twin of :func:`model.system.rhs`, writing dx/dt into ``out``."""
     p2, y, v, ia = x[0], x[1], x[2], x[4]
@@ -350,7 +501,7 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
         vol = P[I_V] + P[I_A1] * y
         dp2 = P[I_NPOLY] * (P[I_R] * P[I_T2] * net - p2 * P[I_A1] * v) / vol
     out[0] = dp2
-    if mode == FREE:
+    if MODE_MOVES[mode]:
         out[1] = v
         out[2] = acceleration(p2, y, v, theta, P)
     else:
@@ -360,12 +511,13 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     out[4] = (i_cmd - ia) / tau if tau > 0 else 0.0
 
 
-@njit(cache=True)
-def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
-    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint."""
-    x = np.empty(5)
-    tau = P[I_TAUTM]
+@jit()
+def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, out):
+    """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint,
+    with the changes ``CH`` in effect at each sample (``PW``, ``x``: work arrays)."""
     for k in range(t.shape[0]):
+        P = params_at(t[k], t[k], P0, CH, PW)
+        tau = P[I_TAUTM]
         for i in range(5):
             x[i] = X[i, k]
         theta = interp(x[1], y_grid, th_grid)
@@ -384,478 +536,378 @@ def series_into(t, X, P, th_grid, y_grid, iff_grid, times, values, out):
         out[7, k] = sp
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def net_drive(x, P, th_grid, y_grid):
-    """Twin of :func:`model.system._net_drive`."""
+    """Twin of :func:`model.system.net_drive`."""
     return drive_force(x[0], x[1], interp(x[1], y_grid, th_grid), P)
 
 
-@njit(cache=True, inline="always")
-def mode_at_rest(x, P, th_grid, y_grid):
-    """Twin of :func:`model.system._mode_at_rest`."""
-    if x[1] <= 0.0 and net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
-        return LOW
-    if x[1] >= P[I_STROKE] and -net_drive(x, P, th_grid, y_grid) <= P[I_FSTATIC]:
-        return HIGH
+@jit(inline="always")
+def guard(ev, x, P, th_grid, y_grid):
+    """Twin of :func:`model.system.guard`: event ``ev``'s function at state x (model.hybrid)."""
+    c = EV_COEF[ev]
+    g = c[0] * x[1]
+    if c[1] != 0.0:
+        g += c[1] * net_drive(x, P, th_grid, y_grid)
+    return g + c[2] * P[I_STROKE] + c[3] * P[I_FSTATIC]
+
+
+@jit()
+def initial_mode(x, P, th_grid, y_grid):
+    """Twin of :func:`model.system.initial_mode`: the mode of a piston at rest at x."""
+    for m in range(MODE_MOVES.shape[0]):
+        if MODE_MOVES[m] or MODE_REST[m, 0] * x[1] + MODE_REST[m, 1] * P[I_STROKE] > 0.0:
+            continue
+        held = True
+        for ev in range(EV_MODE.shape[0]):
+            if EV_MODE[ev] == m and guard(ev, x, P, th_grid, y_grid) > 0.0:
+                held = False
+        if held:
+            return m
     return FREE
 
 
-@njit(cache=True, inline="always")
-def event_value(j, x, mode, P, th_grid, y_grid):
-    """The event functions of :func:`model.system._events`: j = 0, 1 off the stops, 0 on one."""
-    if mode == FREE:
-        return x[1] if j == 0 else x[1] - P[I_STROKE]
-    sign = 1.0 if mode == LOW else -1.0
-    return sign * net_drive(x, P, th_grid, y_grid) - P[I_FSTATIC]
-
-
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _crossed(g0, g1, direction):
     if direction > 0:
         return g0 <= 0.0 <= g1
     return g0 >= 0.0 >= g1
 
 
-# --- RODAS4 coefficients (Hairer & Wanner, Solving ODEs II, IV.7; "RODAS4" set) -------------------
-GAMMA = 0.25
-C2, C3, C4 = 0.386, 0.21, 0.63
-D1, D2, D3, D4 = 0.25, -0.1043, 0.1035, -0.03620000000000023
-A21 = 1.544
-A31, A32 = 0.9466785280815826, 0.2557011698983284
-A41, A42, A43 = 3.314825187068521, 2.896124015972201, 0.9986419139977817
-A51, A52, A53, A54 = 1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950
-C21 = -5.6688
-C31, C32 = -2.430093356833875, -0.2063599157091915
-C41, C42, C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
-C51, C52, C53, C54 = 7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160
-C61, C62, C63, C64, C65 = (
-    8.083246795921522,
-    -7.981132988064893,
-    -31.52159432874371,
-    16.31930543123136,
-    -6.058818238834054,
+@jit(inline="always")
+def derive_into(P):
+    """Fill the derived slots of ``P`` from its field slots (pack_params, and a run's changes)."""
+    t0 = P[I_T0]
+    P[I_TSUP] = P[I_T2] if math.isnan(t0) else t0
+    P[I_RC] = critical_ratio(P[I_K])
+    P[I_E] = P[I_L2] * math.sin(P[I_B0]) - P[I_L1] * math.sin(P[I_G0])
+    P[I_KINV] = 1.0 / P[I_K]
+    P[I_P1K] = P[I_P1] ** P[I_KINV]
+    P[I_P0K] = P[I_P0] ** P[I_KINV]
+    P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
+
+
+# --- changes during a run (model.inputs) ----------------------------------------------------------
+CH_SLOT, CH_T0, CH_T1, CH_V0, CH_V1 = range(5)  # the columns of a schedule table
+_CHANGE_SLOTS = {**{name: i for name, (i, _) in _T.fields.items()}, "current": I_CURRENT}
+
+
+def pack_schedule(schedule: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A :class:`model.inputs.Schedule` as the compiled path reads it: the table of rows (slot,
+    t0, t1, v0, v1), in onset order, and the sorted time events."""
+    CH = np.array([[_CHANGE_SLOTS[r.name], r.t0, r.t1, r.v0, r.v1] for r in schedule.rows], dtype=float)
+    return CH.reshape(-1, 5), np.array(schedule.breaks, dtype=float)
+
+
+@jit(inline="always")
+def params_at(t, t_seg, P, CH, PW):
+    """Twin of :func:`model.system.context_at`: P with the changes in effect at time t in the
+    segment that began at ``t_seg`` (the rows with onsets up to it; a later row of a slot
+    overriding an earlier one), in ``PW``; P itself where there are no changes."""
+    if CH.shape[0] == 0:
+        return P
+    _apply_changes(t, t_seg, P, CH, PW)
+    return PW
+
+
+@jit()
+def _apply_changes(t, t_seg, P, CH, PW):
+    # out of line: compiled once, not into each of the places that ask for the parameters
+    for i in range(P.shape[0]):
+        PW[i] = P[i]
+    for r in range(CH.shape[0]):
+        t0 = CH[r, CH_T0]
+        if t0 > t_seg:
+            continue
+        t1 = CH[r, CH_T1]
+        if t1 > t0:
+            s = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+            PW[int(CH[r, CH_SLOT])] = CH[r, CH_V0] + (CH[r, CH_V1] - CH[r, CH_V0]) * s
+        else:
+            PW[int(CH[r, CH_SLOT])] = CH[r, CH_V1]
+    derive_into(PW)
+
+
+@jit(inline="always")
+def _has_ramps(CH):
+    for r in range(CH.shape[0]):  # noqa: SIM110 (numba compiles no generator expressions here)
+        if CH[r, CH_T1] > CH[r, CH_T0]:
+            return True
+    return False
+
+
+# --- the hybrid driver ----------------------------------------------------------------------------
+# the run's state: the integrator's slots first (model.rodas4), then the driver's
+S_T, S_TEND, S_RTOL, S_HMAX, S_SEG0, S_TSEG, N_S = range(N_S_RODAS, N_S_RODAS + 7)
+J_MODE, J_K, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_WRITTEN, J_ATTEMPTS, J_NBREAK, N_J = range(
+    N_J_RODAS, N_J_RODAS + 11
 )
-DD21, DD22, DD23, DD24, DD25 = (
-    10.12623508344586,
-    -7.487995877610167,
-    -34.80091861555747,
-    -7.992771707568823,
-    1.025137723295662,
-)
-DD31, DD32, DD33, DD34, DD35 = (
-    -0.6762803392801253,
-    6.087714651680015,
-    16.43084320892478,
-    24.76722511418386,
-    -6.594389125716872,
-)
-# the same coefficients as stage tables (row s: stage s + 1): the argument x + sum A[s, m] k_m,
-# the increment terms sum G[s, m] k_m / h, the time t + C[s] h, the time-derivative term D[s] h
-STAGE_A = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0, 0.0],
-        [A21, 0.0, 0.0, 0.0, 0.0],
-        [A31, A32, 0.0, 0.0, 0.0],
-        [A41, A42, A43, 0.0, 0.0],
-        [A51, A52, A53, A54, 0.0],
-        [A51, A52, A53, A54, 1.0],
-    ]
-)
-STAGE_G = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0, 0.0],
-        [C21, 0.0, 0.0, 0.0, 0.0],
-        [C31, C32, 0.0, 0.0, 0.0],
-        [C41, C42, C43, 0.0, 0.0],
-        [C51, C52, C53, C54, 0.0],
-        [C61, C62, C63, C64, C65],
-    ]
-)
-STAGE_C = np.array([0.0, C2, C3, C4, 1.0, 1.0])
-STAGE_D = np.array([D1, D2, D3, D4, 0.0, 0.0])
-SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 6.0  # step-size factor bounds per step
-
-
-@njit(cache=True, inline="always")
-def _lu(a, piv):
-    """In-place LU with partial pivoting of a small dense matrix; False if singular."""
-    n = a.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(a[k, k])
-        for r in range(k + 1, n):
-            if abs(a[r, k]) > big:
-                big = abs(a[r, k])
-                p = r
-        piv[k] = p
-        if big == 0.0:
-            return False
-        if p != k:
-            for c in range(n):
-                a[k, c], a[p, c] = a[p, c], a[k, c]
-        inv = 1.0 / a[k, k]
-        for r in range(k + 1, n):
-            a[r, k] *= inv
-            f = a[r, k]
-            if f != 0.0:
-                for c in range(k + 1, n):
-                    a[r, c] -= f * a[k, c]
-    return True
-
-
-@njit(cache=True, inline="always")
-def _lu_solve(a, piv, b):
-    n = a.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            b[k], b[p] = b[p], b[k]
-    for r in range(1, n):
-        s = b[r]
-        for c in range(r):
-            s -= a[r, c] * b[c]
-        b[r] = s
-    for r in range(n - 1, -1, -1):
-        s = b[r]
-        for c in range(r + 1, n):
-            s -= a[r, c] * b[c]
-        b[r] = s / a[r, r]
-
-
-@njit(cache=True, inline="always")
-def _dense(s, y0, d1, d2, d3, out):
-    """RODAS dense output: y0 + s (d1 + (1 - s) (d2 + s d3)), s in [0, 1]."""
-    for i in range(y0.shape[0]):
-        out[i] = y0[i] + s * (d1[i] + (1.0 - s) * (d2[i] + s * d3[i]))
-
-
-# integrator state vector (floats) indices
-S_T, S_H, S_HACC, S_ERRACC, S_TEND, S_RTOL, S_HMAX, S_SEG0, N_S = range(9)
-# integer state indices
-J_MODE, J_K, J_NACC, J_NREJ, J_NFEV, J_SEG, J_STALL, J_STATUS, J_NEV, J_NEWSEG, J_NSTEP, N_J = range(12)
 ST_RUNNING, ST_DONE, ST_CHUNK, ST_FAILED, ST_CHATTER, ST_MAXSTEPS = range(6)
 MAX_EVENTS = 2000
 
 
-@njit(cache=True)
+@jit(inline="always")
+def _mode_rhs(t, x, data, out):
+    """The right-hand side in the segment's mode with the segment's changes, as
+    :func:`model.rodas4.step` calls it."""
+    J, S, P, PW, CH, th_grid, y_grid, iff_grid, times, values = data
+    Pt = params_at(t, S[S_TSEG], P, CH, PW)
+    rhs_into(t, x, J[J_MODE], Pt, th_grid, y_grid, iff_grid, times, values, out)
+
+
+@jit(inline="always")
+def _put(X_out, k, x):
+    """Sample k of the output: the state x."""
+    for i in range(x.shape[0]):
+        X_out[i, k] = x[i]
+
+
+@jit(inline="always")
+def _put_state(x, xn):
+    for i in range(x.shape[0]):
+        x[i] = xn[i]
+
+
+@jit(inline="always")
+def _zero_columns(J, P, skip):
+    """The Jacobian columns that are exactly zero, or multiply stage increments that are."""
+    frozen = not MODE_MOVES[J[J_MODE]]
+    skip[0] = False
+    skip[1] = frozen
+    skip[2] = frozen
+    skip[3] = P[I_KI] == 0.0
+    skip[4] = P[I_TAUTM] <= 0.0
+
+
+@jit()
+def _start_segment(S, J, x, t_eval, X_out):
+    """A segment starts at S_T: its first samples, and the chatter guard (False: it chatters)."""
+    J[J_NEWSEG] = 0
+    J[J_SEG] += 1
+    if J[J_SEG] > MAX_SEGMENTS or J[J_STALL] > MAX_STALLS:
+        return False
+    t = S[S_T]
+    while J[J_K] < t_eval.shape[0] and t_eval[J[J_K]] <= t:
+        _put(X_out, J[J_K], x)
+        J[J_K] += 1
+        J[J_WRITTEN] += 1
+    return True
+
+
+@jit(inline="always")
+def _stop_status(S, J, max_samples, max_steps):
+    """Why the chunk stops before the next step (ST_RUNNING: it does not)."""
+    if S[S_T] >= S[S_TEND]:
+        return ST_DONE
+    if J[J_WRITTEN] >= max_samples:
+        return ST_CHUNK
+    if J[J_ATTEMPTS] >= max_steps:
+        return ST_MAXSTEPS
+    return ST_RUNNING
+
+
+@jit(inline="always")
+def _step_to_try(S, P):
+    """The next step, within the run and landing on the step time (the command jumps there)."""
+    t = S[S_T]
+    h = min(S[S_H], S[S_HMAX], S[S_TEND] - t)
+    t_step = P[I_TSTEP]
+    if t < t_step < t + h:
+        h = t_step - t
+    return h
+
+
+@jit()
+def _locate(ev, t, h, g0, S, P, PW, CH, th_grid, y_grid, W):
+    """Event ev's time in the step (t, t + h), by bisection on the dense output."""
+    xi = W[XI]
+    a, b = 0.0, 1.0
+    ga = g0
+    for _ in range(200):
+        if (b - a) * h <= EVENT_TOL:
+            break
+        m = 0.5 * (a + b)
+        dense(m, W, xi)
+        gm = guard(ev, xi, params_at(t + m * h, S[S_TSEG], P, CH, PW), th_grid, y_grid)
+        if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
+            a, ga = m, gm
+        else:
+            b = m
+    return t + b * h
+
+
+@jit(inline="always")
+def _first_event(t, h, J, S, x, P, PW, CH, th_grid, y_grid, W):
+    """The first event of the mode in the step from (t, x) to W[XN]: (time, ev), ev = -1 for none."""
+    mode = J[J_MODE]
+    hit_t = math.inf
+    hit = -1
+    for ev in range(EV_MODE.shape[0]):
+        if EV_MODE[ev] != mode:
+            continue
+        g0 = guard(ev, x, params_at(t, S[S_TSEG], P, CH, PW), th_grid, y_grid)
+        g1 = guard(ev, W[XN], params_at(t + h, S[S_TSEG], P, CH, PW), th_grid, y_grid)
+        if not _crossed(g0, g1, EV_DIR[ev]):
+            continue
+        tr = t if g0 == 0.0 else _locate(ev, t, h, g0, S, P, PW, CH, th_grid, y_grid, W)
+        if tr < hit_t:
+            hit_t = tr
+            hit = ev
+    return hit_t, hit
+
+
+@jit(inline="always")
+def _write_samples(J, t, h, t_stop, exact, t_eval, X_out, W):
+    """The output samples of the step up to t_stop (inclusive), from its dense output (or its
+    end point where ``exact``)."""
+    t_new = t + h
+    xi = W[XI]
+    while J[J_K] < t_eval.shape[0] and t_eval[J[J_K]] <= t_stop:
+        tk = t_eval[J[J_K]]
+        if exact and tk == t_new:
+            _put(X_out, J[J_K], W[XN])
+        else:
+            dense((tk - t) / h, W, xi)
+            _put(X_out, J[J_K], xi)
+        J[J_K] += 1
+        J[J_WRITTEN] += 1
+
+
+@jit()
+def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_kind, BR):
+    """Reset the state at event ``ev`` (model.hybrid.EVENTS), switch the mode, log the event,
+    start a new segment (``P``: the parameters at the event)."""
+    if J[J_NBREAK] < BR.shape[0] and BR[J[J_NBREAK]] == hit_t:  # a change's onset at that instant
+        S[S_TSEG] = hit_t
+        J[J_NBREAK] += 1
+    xe = W[XI]
+    dense((hit_t - t) / h, W, xe)
+    J[J_STALL] = J[J_STALL] + 1 if hit_t - S[S_SEG0] < STALL_TIME else 0
+    if not math.isnan(EV_IMPACT[ev]):  # an inelastic impact
+        xe[1] = EV_IMPACT[ev] * P[I_STROKE]
+        xe[2] = 0.0
+    J[J_MODE] = EV_TO[ev] if EV_TO[ev] != REST else initial_mode(xe, P, th_grid, y_grid)
+    nev = J[J_NEV]
+    if nev < ev_t.shape[0]:
+        ev_t[nev] = hit_t
+        ev_kind[nev] = ev
+    J[J_NEV] = nev + 1
+    S[S_T] = hit_t
+    S[S_SEG0] = hit_t
+    for i in range(x.shape[0]):
+        x[i] = xe[i]
+    J[J_NEWSEG] = 1
+    restart(S, J, h)
+
+
+@jit()
+def _time_event(S, J, x, tb, t, h, W):
+    """A change's onset or a ramp's end within the step: the state there, the next segment's
+    changes, the step history forgotten (the right-hand side jumps or kinks there)."""
+    if tb == t + h:
+        _put_state(x, W[XN])
+    else:
+        dense((tb - t) / h, W, x)
+    S[S_T] = tb
+    S[S_TSEG] = tb
+    J[J_NBREAK] += 1
+    restart(S, J, h)
+
+
+@jit(inline="always")
+def _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W):
+    """What the accepted step t -> t + h ends in: an event, a change's time event, or its end;
+    its output samples up to there."""
+    hit_t, hit = _first_event(t, h, J, S, x, P, PW, CH, th_grid, y_grid, W)
+    tb = BR[J[J_NBREAK]] if J[J_NBREAK] < BR.shape[0] else math.inf
+    if hit >= 0 and hit_t <= tb:
+        _write_samples(J, t, h, hit_t, False, t_eval, X_out, W)
+        Pe = params_at(hit_t, S[S_TSEG], P, CH, PW)
+        _terminal_event(S, J, x, hit_t, hit, t, h, Pe, th_grid, y_grid, W, ev_t, ev_kind, BR)
+    elif tb <= t + h:
+        _write_samples(J, t, h, tb, True, t_eval, X_out, W)
+        _time_event(S, J, x, tb, t, h, W)
+    else:
+        _write_samples(J, t, h, t + h, True, t_eval, X_out, W)
+        S[S_T] = t + h
+        _put_state(x, W[XN])
+
+
+@jit()
 def integrate_chunk(
-    S,
-    J,
-    x,
-    atol,
-    t_eval,
-    X_out,
-    ev_t,
-    ev_kind,
-    P,
-    th_grid,
-    y_grid,
-    iff_grid,
-    times,
-    values,
-    max_samples,
-    max_steps,
-):
+    S, J, x, atol, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, iff_grid, times, values,
+    W, piv, skip, max_samples, max_steps,
+):  # fmt: skip
     """Advance the hybrid integration, writing samples of ``t_eval`` into ``X_out`` (5, n).
 
     Stops at the end of the run, or once ``max_samples`` new samples are written (after a whole
     step, so that resuming from ``S``, ``J``, ``x`` continues the same steps). Events are logged
-    into ``ev_t`` / ``ev_kind`` (0 closed stop, 1 open stop, 2 leaves closed stop, 3 leaves open
-    stop). Returns the status in ``J[J_STATUS]``.
+    into ``ev_t`` / ``ev_kind`` (rows of :data:`model.hybrid.EVENTS`). ``CH``, ``BR``: the run's
+    changes and their time events (:func:`pack_schedule`; ``PW`` a work copy of P); ``W``,
+    ``piv``, ``skip``: the integrator's work arrays (:func:`model.rodas4.workspace`). Returns the
+    status in ``J[J_STATUS]``.
     """
-    n = 5
-    n_eval = t_eval.shape[0]
-    f0 = np.empty(n)
-    f1 = np.empty(n)
-    ft = np.empty(n)
-    fx = np.zeros(n)
-    xn = np.empty(n)
-    dd1 = np.empty(n)
-    dd2 = np.empty(n)
-    dd3 = np.empty(n)
-    xi = np.empty(n)
-    xo = np.empty(n)
-    jac = np.empty((n, n))
-    K = np.empty((6, n))
-    E = np.empty((n, n))
-    piv = np.empty(n, dtype=np.int64)
-    t_end = S[S_TEND]
-    rtol = S[S_RTOL]
-    hmax = S[S_HMAX]
-    time_dependent = int(P[I_KIND]) >= KIND_PROF_CURRENT
-    t_step = P[I_TSTEP]
-    written = 0
-    steps = 0
+    data = (J, S, P, PW, CH, th_grid, y_grid, iff_grid, times, values)
+    time_dependent = P[I_TIMEDEP] > 0.5 or _has_ramps(CH)
     J[J_STATUS] = ST_RUNNING
+    J[J_WRITTEN] = 0
+    J[J_ATTEMPTS] = 0
     while True:
+        if J[J_NEWSEG] == 1 and not _start_segment(S, J, x, t_eval, X_out):
+            J[J_STATUS] = ST_CHATTER
+            return
+        status = _stop_status(S, J, max_samples, max_steps)
+        if status != ST_RUNNING:
+            J[J_STATUS] = status
+            return
         t = S[S_T]
-        mode = J[J_MODE]
-        if J[J_NEWSEG] == 1:
-            # a segment starts at t: its first sample, the chatter guard
-            J[J_NEWSEG] = 0
-            J[J_SEG] += 1
-            if J[J_SEG] > 2000 or J[J_STALL] > 50:
-                J[J_STATUS] = ST_CHATTER
-                return
-            while J[J_K] < n_eval and t_eval[J[J_K]] <= t:
-                for i in range(n):
-                    X_out[i, J[J_K]] = x[i]
-                J[J_K] += 1
-                written += 1
-        if t >= t_end:
-            J[J_STATUS] = ST_DONE
+        _zero_columns(J, params_at(t, S[S_TSEG], P, CH, PW), skip)
+        left = max_steps - J[J_ATTEMPTS]
+        outcome, h, made = rodas_step(
+            _mode_rhs, data, S, J, t, x, _step_to_try(S, P), atol, S[S_RTOL], skip, time_dependent, left,
+            W, piv,
+        )  # fmt: skip
+        J[J_ATTEMPTS] += made
+        if outcome != STEP_OK:
+            J[J_STATUS] = ST_FAILED if outcome == STEP_TOO_SMALL else ST_MAXSTEPS
             return
-        if written >= max_samples:
-            J[J_STATUS] = ST_CHUNK
-            return
-        if steps >= max_steps:
-            J[J_STATUS] = ST_MAXSTEPS
-            return
-        h = min(S[S_H], hmax, t_end - t)
-        # land on the step time: the command jumps there
-        if t < t_step < t + h:
-            h = t_step - t
-        # the Jacobian by forward differences (mode's right-hand side)
-        rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f0)
-        J[J_NFEV] += 1
-        for j in range(n):
-            # columns that are exactly zero, or multiply stage increments that are exactly zero
-            if (
-                (j == 3 and P[I_KI] == 0.0)
-                or (j == 4 and P[I_TAUTM] <= 0.0)
-                or (j in (1, 2) and mode != FREE)
-            ):
-                for i in range(n):
-                    jac[i, j] = 0.0
-                continue
-            J[J_NFEV] += 1
-            xj = x[j]
-            d = 1.4901161193847656e-08 * max(abs(xj), 1e3 * atol[j])
-            x[j] = xj + d
-            rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-            x[j] = xj
-            for i in range(n):
-                jac[i, j] = (f1[i] - f0[i]) / d
-        if time_dependent:
-            dt = 1.4901161193847656e-08 * max(abs(t), 1e-3)
-            rhs_into(t + dt, x, mode, P, th_grid, y_grid, iff_grid, times, values, ft)
-            J[J_NFEV] += 1
-            for i in range(n):
-                fx[i] = (ft[i] - f0[i]) / dt
-        accepted = False
-        rejected = False
-        while not accepted:
-            steps += 1
-            if steps >= max_steps:
-                J[J_STATUS] = ST_MAXSTEPS
-                return
-            if h < 1e-14 * max(1.0, abs(t)):
-                J[J_STATUS] = ST_FAILED
-                return
-            fac = 1.0 / (h * GAMMA)
-            for i in range(n):
-                for j in range(n):
-                    E[i, j] = -jac[i, j]
-                E[i, i] += fac
-            if not _lu(E, piv):
-                h *= 0.5
-                continue
-            # the six stages; the sixth gives the solution, the fifth the embedded one
-            for s in range(6):
-                if s == 0:
-                    for i in range(n):
-                        K[0, i] = f0[i] + h * D1 * fx[i]
-                else:
-                    for i in range(n):
-                        acc = x[i]
-                        for m in range(s):
-                            acc += STAGE_A[s, m] * K[m, i]
-                        xn[i] = acc
-                    rhs_into(t + STAGE_C[s] * h, xn, mode, P, th_grid, y_grid, iff_grid, times, values, f1)
-                    for i in range(n):
-                        acc = 0.0
-                        for m in range(s):
-                            acc += STAGE_G[s, m] * K[m, i]
-                        K[s, i] = f1[i] + acc / h + h * STAGE_D[s] * fx[i]
-                _lu_solve(E, piv, K[s])
-            J[J_NFEV] += 5
-            err = 0.0
-            finite = True
-            for i in range(n):
-                xn[i] += K[5, i]
-                sk = atol[i] + rtol * max(abs(x[i]), abs(xn[i]))
-                err += (K[5, i] / sk) ** 2
-                if not math.isfinite(xn[i]):
-                    finite = False
-            err = math.sqrt(err / n)
-            if not finite or not math.isfinite(err):
-                J[J_NREJ] += 1
-                h *= 0.25
-                continue
-            fac_new = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**0.25 / SAFE))
-            h_new = h / fac_new
-            if err <= 1.0:
-                accepted = True
-                if J[J_NACC] >= 1:
-                    facgus = (S[S_HACC] / h) * (err**2 / S[S_ERRACC]) ** 0.25 / SAFE
-                    facgus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, facgus))
-                    fac_new = max(fac_new, facgus)
-                    h_new = h / fac_new
-                if rejected:
-                    h_new = min(h_new, h)  # no growth right after a rejection (as RODAS does)
-                S[S_HACC] = h
-                S[S_ERRACC] = max(1e-2, err)
-                J[J_NACC] += 1
-                J[J_NSTEP] += 1
-            else:
-                rejected = True
-                J[J_NREJ] += 1
-                if J[J_NACC] == 0:
-                    h_new = 0.1 * h  # first step too large: cut hard
-                h = h_new
-        # accepted step t -> t + h: dense output coefficients
-        for i in range(n):
-            xo[i] = x[i]
-            dd1[i] = xn[i] - x[i]
-            dd2[i] = DD21 * K[0, i] + DD22 * K[1, i] + DD23 * K[2, i] + DD24 * K[3, i] + DD25 * K[4, i]
-            dd3[i] = DD31 * K[0, i] + DD32 * K[1, i] + DD33 * K[2, i] + DD34 * K[3, i] + DD35 * K[4, i]
-        t_new = t + h
-        S[S_H] = h_new
-        # events on this step
-        n_events = 2 if mode == FREE else 1
-        hit_t = math.inf
-        hit_j = -1
-        for j in range(n_events):
-            direction = -1 if (mode == FREE and j == 0) else 1
-            g0 = event_value(j, xo, mode, P, th_grid, y_grid)
-            g1 = event_value(j, xn, mode, P, th_grid, y_grid)
-            if not _crossed(g0, g1, direction):
-                continue
-            if g0 == 0.0:
-                tr = t
-            else:
-                # bisection on the dense output (the event functions are monotone enough here)
-                a, b = 0.0, 1.0
-                ga = g0
-                for _ in range(200):
-                    if (b - a) * h <= 1e-12:
-                        break
-                    m = 0.5 * (a + b)
-                    _dense(m, xo, dd1, dd2, dd3, xi)
-                    gm = event_value(j, xi, mode, P, th_grid, y_grid)
-                    if (gm >= 0.0) == (ga >= 0.0) and gm != 0.0:
-                        a, ga = m, gm
-                    else:
-                        b = m
-                tr = t + b * h
-            if tr < hit_t:
-                hit_t = tr
-                hit_j = j
-        t_stop = hit_t if hit_j >= 0 else t_new
-        # samples up to t_stop (inclusive)
-        while J[J_K] < n_eval and t_eval[J[J_K]] <= t_stop:
-            tk = t_eval[J[J_K]]
-            if hit_j < 0 and tk == t_new:
-                for i in range(n):
-                    X_out[i, J[J_K]] = xn[i]
-            else:
-                _dense((tk - t) / h, xo, dd1, dd2, dd3, xi)
-                for i in range(n):
-                    X_out[i, J[J_K]] = xi[i]
-            J[J_K] += 1
-            written += 1
-        if hit_j < 0:
-            S[S_T] = t_new
-            for i in range(n):
-                x[i] = xn[i]
-            continue
-        # a terminal event: reset the state, switch the mode, start a new segment
-        xe = xi
-        _dense((hit_t - t) / h, xo, dd1, dd2, dd3, xe)
-        if hit_t - S[S_SEG0] < 1e-9:
-            J[J_STALL] += 1
-        else:
-            J[J_STALL] = 0
-        nev = J[J_NEV]
-        if mode == FREE:
-            xe[1] = 0.0 if hit_j == 0 else P[I_STROKE]
-            xe[2] = 0.0
-            new_mode = mode_at_rest(xe, P, th_grid, y_grid)
-            kind = 0 if hit_j == 0 else 1
-        else:
-            new_mode = FREE
-            kind = 2 if mode == LOW else 3
-        if nev < ev_t.shape[0]:
-            ev_t[nev] = hit_t
-            ev_kind[nev] = kind
-        J[J_NEV] = nev + 1
-        J[J_MODE] = new_mode
-        S[S_T] = hit_t
-        S[S_SEG0] = hit_t
-        for i in range(n):
-            x[i] = xe[i]
-        J[J_NEWSEG] = 1
-        J[J_NACC] = 0
-        S[S_H] = min(S[S_H], h)
+        _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W)
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------
-_KINDS = {"feedforward_step": KIND_FF, "current_step": KIND_CURRENT, "angle_step": KIND_ANGLE}
-_SHAPES = {"ramp": SHAPE_RAMP, "sine": SHAPE_SINE, "table": SHAPE_TABLE}
-EVENT_NAMES = ("closed stop", "open stop", "leaves closed stop", "leaves open stop")
 _EMPTY = np.zeros(1)
 
 
-def pack_params(p) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _ff_of_target(ctx: Any) -> float:
+    """The feed-forward current of the target, the same for the whole run."""
+    return float(interp(float(ctx.sc.target), ctx.theta_grid, ctx.iff_grid))
+
+
+def _shape_number(profile: Any) -> float:
+    return 0.0 if profile is None else float(SHAPES.index(profile.shape))
+
+
+def pack_params(p: ServoParams) -> np.ndarray:
     """The parameter part of ``P`` for a :class:`~model.params.ServoParams` (scenario part zero)."""
     P = np.zeros(N_P)
-    vals = {
-        I_P1: p.p1, I_P0: p.p0, I_T2: p.T2, I_TSUP: p.T_supply, I_C1: p.C1, I_K: p.k, I_R: p.R,
-        I_D1: p.d1, I_D2: p.d2, I_LC0: p.lc0, I_TMA: p.tm_a0, I_TMB: p.tm_b0, I_TMC: p.tm_c0,
-        I_TAUTM: p.tau_tm, I_IMAX: p.i_max, I_V: p.V, I_POLY: float(p.chamber == "polytropic"),
-        I_NPOLY: p.n_poly, I_A1: p.A1, I_A01: p.A01, I_MY: p.my, I_KY: p.ky, I_PRELOAD: p.preload,
-        I_BY: p.By, I_STRIBECK: float(p.friction == "stribeck"), I_FC: p.Fc, I_FS: p.Fs,
-        I_VST: p.v_stribeck, I_VSM: p.v_smooth, I_L1: p.l1, I_L2: p.l2, I_B0: p.b0, I_G0: p.g0,
-        I_LA1: p.a1, I_LB1: p.b1, I_LC1: p.c1, I_LA2: p.a2, I_LB2: p.b2, I_LC2: p.c2,
-        I_LA3: p.a3, I_LB3: p.b3, I_LC3: p.c3, I_LSCALE: p.load_scale, I_RC: critical_ratio(p.k),
-        I_E: p.l2 * math.sin(p.b0) - p.l1 * math.sin(p.g0),
-        I_KINV: 1.0 / p.k, I_P1K: p.p1 ** (1.0 / p.k), I_P0K: p.p0 ** (1.0 / p.k),
-    }  # fmt: skip
-    for i, v in vals.items():
-        P[i] = v
+    for name, (i, convert) in _T.fields.items():
+        P[i] = convert(getattr(p, name))
+    derive_into(P)
     return P
 
 
 _pack_params_cached = functools.lru_cache(maxsize=256)(pack_params)
 
 
-def pack(ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
-    sc = ctx.sc
     P = _pack_params_cached(ctx.p).copy()
-    vals = {
-        I_TARGET: sc.target, I_CURRENT: math.nan if sc.current is None else sc.current,
-        I_I0: sc.initial_current, I_TSTEP: sc.t_step, I_KP: sc.controller.kp, I_KI: sc.controller.ki,
-        I_KD: sc.controller.kd, I_FF: float(sc.controller.feedforward), I_IFF: ctx.i_ff_target,
-        I_STROKE: ctx.stroke, I_FSTATIC: ctx.f_static,
-        I_FFC: interp(float(sc.target), ctx.theta_grid, ctx.iff_grid),
-    }  # fmt: skip
-    for i, v in vals.items():
-        P[i] = v
-    times, values = _EMPTY, _EMPTY
-    if sc.kind == "profile":
-        pr = sc.profile
-        P[I_KIND] = KIND_PROF_SETPOINT if pr.of == "setpoint" else KIND_PROF_CURRENT
-        P[I_PROF_SHAPE] = _SHAPES[pr.shape]
-        P[I_PROF_START], P[I_PROF_END], P[I_PROF_T0] = pr.start, pr.end, pr.t0
-        P[I_PROF_DUR], P[I_PROF_OFF], P[I_PROF_AMP], P[I_PROF_FREQ] = (
-            pr.duration, pr.offset, pr.amplitude, pr.frequency,
-        )  # fmt: skip
-        if pr.shape == "table":
-            times, values = np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)
-    else:
-        P[I_KIND] = _KINDS[sc.kind]
-    return P, times, values
+    for i, source in _T.run_slots:
+        P[i] = source(ctx)
+    pr = ctx.sc.profile
+    if pr is not None and pr.shape == "table":
+        return P, np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)
+    return P, _EMPTY, _EMPTY
 
 
 class CompiledRun:
@@ -888,6 +940,11 @@ class CompiledRun:
         self.J[J_NEWSEG] = 1
         self.ev_t = np.zeros(MAX_EVENTS)
         self.ev_kind = np.zeros(MAX_EVENTS, dtype=np.int64)
+        self.W, self.piv, self.skip = workspace(5)
+        self.CH, self.BR = ctx.packed_schedule
+        self.PW = np.empty_like(self.P)
+        self.S[S_TSEG] = t0  # the changes with onsets up to the start act from it
+        self.J[J_NBREAK] = int(np.searchsorted(self.BR, t0, side="right"))
         self.done = False
 
     @property
@@ -898,7 +955,9 @@ class CompiledRun:
         k0 = int(self.J[J_K])
         integrate_chunk(
             self.S, self.J, self.x, self.atol, self.t_eval, self.X, self.ev_t, self.ev_kind,
-            self.P, self.th, self.yg, self.iff, self.times, self.values, max_samples, max_steps,
+            self.P, self.PW, self.CH, self.BR, self.th, self.yg, self.iff, self.times, self.values,
+            self.W, self.piv, self.skip,
+            max_samples, max_steps,
         )  # fmt: skip
         st = int(self.J[J_STATUS])
         self.done = st != ST_CHUNK

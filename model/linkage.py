@@ -21,6 +21,8 @@ from .types import FloatArray, Real
 if TYPE_CHECKING:
     from .params import ServoParams
 
+ROOT_FLOOR = 1e-30  # m^2, dy/dtheta's square root is taken of at least this (a locking rod)
+
 
 def _pin_x(theta: Real, l1: float, l2: float, b0: float, g0: float) -> Real:
     """x of the piston pin C for opening theta (the second half of Eq. 10)."""
@@ -55,7 +57,7 @@ def dy_dtheta(theta: Real, p: ServoParams) -> Real:
     """
     e = p.l2 * np.sin(p.b0) - p.l1 * np.sin(p.g0)
     h = e - p.l2 * np.sin(theta + p.b0)
-    root = np.sqrt(np.maximum(p.l1**2 - h**2, 1e-30))
+    root = np.sqrt(np.maximum(p.l1**2 - h**2, ROOT_FLOOR))
     return p.l2 * np.sin(theta + p.b0) - h * p.l2 * np.cos(theta + p.b0) / root
 
 

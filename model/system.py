@@ -10,39 +10,69 @@ inelastic (v = 0). On a stop the mechanical states are frozen and only the pneum
 controller) evolve, until the net force away from the stop exceeds the static friction (a second
 event). The piston therefore never passes through a stop, and no stiff contact spring is needed.
 The smooth friction (tanh with a 5 mm/s scale) keeps the equations stiff (a pole near -5e3 1/s).
+The modes and their events are the tables of :mod:`model.hybrid`; :func:`initial_mode` gives the
+mode of a piston at rest, :func:`guard` an event's function.
 
-Two integrators run the same hybrid logic. The default, ``Rodas4``, is the compiled path of
-:mod:`model.compiled` (numba twins of the component functions, tested against them, and a RODAS4
-Rosenbrock integrator): a 3 s run takes about a millisecond. ``LSODA``, ``Radau``, ``BDF``,
-``RK45`` and ``DOP853`` step scipy's integrators over :func:`rhs`, the reference form (the
-accuracy tests compare the two).
+Two integrators run the same hybrid logic, each in one place. The default, ``Rodas4``, is the
+compiled path of :mod:`model.compiled` (numba twins of the component functions, tested against
+them, and the RODAS4 integrator of :mod:`model.rodas4`): a 3 s run takes about half a
+millisecond. ``LSODA``, ``Radau``, ``BDF``, ``RK45`` and ``DOP853`` step scipy's integrators over
+:func:`rhs`, the reference form, in :class:`ScipyRun` (the accuracy tests compare the two).
+:func:`simulate` and :func:`iter_simulation` run either from the initial state; :func:`advance`
+steps a hybrid state over an interval on either path (live sessions, co-simulation).
+
+Inputs that change during a run
+-------------------------------
+``Scenario.changes`` steps or ramps parameters (and the current) at onset times, and
+:func:`set_inputs` sets inputs from outside between two calls of :func:`advance` (as a step at the
+present time): one mechanism, :mod:`model.inputs`, on both paths. The scipy path applies a
+change with ``model_copy(update=...)`` (:func:`context_at`), the compiled path with a table of
+rows applied to a work copy of its parameter vector (:func:`model.compiled.params_at`), only when
+the table is not empty. An onset is a time event: the step across it is computed with the values
+before it, the state at the onset comes from its dense output and the integration restarts
+there, so a run is identical to the unchanged one up to the onset; a run without changes gives
+exactly the numbers it gave before the mechanism existed.
 """
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Generator, Iterator
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 from scipy.optimize import brentq
 
-from . import compiled
+from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import load_force, load_torque
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
+from .hybrid import (
+    EVENT_TOL,
+    EVENTS,
+    FREE,
+    HIGH,  # noqa: F401 (the mode numbers, re-exported)
+    LOW,  # noqa: F401
+    MAX_SEGMENTS,
+    MAX_STALLS,
+    MODES,
+    REST,
+    STALL_TIME,
+    events_of,
+)
+from .inputs import SCENARIO_INPUTS, Change, Schedule, schedule
 from .linkage import check_assembly, dy_dtheta, y_of_theta
 from .metrics import step_metrics
-from .params import ServoParams
+from .params import ServoParams, error_line
 from .results import METRIC_SERIES, SimResult
-from .scenario import Profile, Scenario
+from .scenario import COMPILED_METHOD, Profile, Scenario, SolverMethod
 from .torque_motor import armature_rate, current_for_gap, gap
 
 STATES = ("p2", "y", "v", "xi", "i")
-FREE, LOW, HIGH = 0, 1, 2
 _N_TABLE = 2001
 
 
@@ -76,6 +106,58 @@ class Context:
     def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The compiled path's parameter vector and profile table (:func:`compiled.pack`), once."""
         return compiled.pack(self)
+
+    @cached_property
+    def schedule(self) -> Schedule:
+        """The run's changes (:mod:`model.inputs`), as both paths apply them."""
+        return schedule(self.p, self.sc)
+
+    @cached_property
+    def variants(self) -> dict[tuple[tuple[str, float], ...], Context]:
+        """The contexts with changed values (:func:`context_at`), made once each."""
+        return {}
+
+    @cached_property
+    def packed_schedule(self) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled path's table of the changes and its time events (:func:`compiled.pack_schedule`)."""
+        return compiled.pack_schedule(self.schedule)
+
+
+def context_at(ctx: Context, t: float, t_seg: float | None = None) -> Context:
+    """The context with the run's changes applied at time t, in the segment that began at
+    ``t_seg`` (default t): the parameters by ``model_copy(update=...)``, the static friction
+    with them; the tables (linkage, feed-forward) stay those of the run's start. ``ctx`` itself
+    where nothing has changed."""
+    values = ctx.schedule.values_at(t, t if t_seg is None else t_seg)
+    if not values:
+        return ctx
+    key = tuple(sorted(values.items()))
+    out = ctx.variants.get(key)
+    if out is None:
+        params = {k: v for k, v in values.items() if k not in SCENARIO_INPUTS}
+        inputs = {k: v for k, v in values.items() if k in SCENARIO_INPUTS}
+        p = ctx.p.model_copy(update=params) if params else ctx.p
+        sc = ctx.sc.model_copy(update=inputs) if inputs else ctx.sc
+        out = ctx.variants[key] = replace(ctx, p=p, sc=sc, f_static=float(static_friction(p)))
+    return out
+
+
+def set_inputs(ctx: Context, t: float, **values: Any) -> Context:
+    """``ctx`` with inputs set from outside at time t (a co-simulation between two calls of
+    :func:`advance`): each becomes a step change at t (:mod:`model.inputs`) that replaces the
+    input's earlier and later changes. Values are SI or strings with units, validated.
+
+    >>> ctx = make_context(ServoParams(), Scenario(kind="current_step", current="10 mA"))
+    >>> round(set_inputs(ctx, 0.5, p1="150 kPa", current="20 mA").schedule.values_at(1, 1)["p1"])
+    150000
+    """
+    kept = [c for c in ctx.sc.changes if c.param not in values]
+    new = [Change(param=k, at=t, to=v) for k, v in values.items()]
+    try:
+        sc = Scenario.model_validate({**ctx.sc.model_dump(), "changes": [*kept, *new]})
+    except ValueError as exc:
+        raise ModelError(error_line(exc)) from None
+    return replace(ctx, sc=sc)
 
 
 def feedforward_current(theta: Any, p: ServoParams) -> Any:
@@ -136,7 +218,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
     except ValueError as exc:
         raise ModelError(str(exc)) from None
     i_target = float("nan")
-    if sc.kind in ("feedforward_step", "angle_step"):
+    if sc.law.has_target:
         i_target = _ff_target(p, float(sc.target))
         if np.isnan(i_target):
             p_hold = float(holding_pressure(sc.target, p))
@@ -150,40 +232,74 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
     return Context(p, sc, stroke, theta_grid, y_grid, iff, f_static, i_target)
 
 
-def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
-    """Commanded current (A), setpoint (rad) and integrator rate at time(s) t and state(s) x.
+# --- the command laws (model.kinds.LAWS): each gives the setpoint (rad, NaN for none) and the
+# current it sets itself (A; NaN where the PID acts), as arrays over t
+def _law_feedforward_step(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    sc = ctx.sc
+    return np.full_like(t, sc.target), np.where(t < sc.t_step, sc.initial_current, ctx.i_ff_target)
 
-    Vectorised: t of shape (n,) with x of shape (5, n) evaluates a whole run at once.
-    Closed loop: ``i = clip(i_ff(sp) + kp e + ki xi - kd dtheta/dt, 0, i_max)``, e = sp - theta;
-    the integrator stops while the current saturates in the direction of the error (clamping
-    anti-windup).
-    """
-    sc, p = ctx.sc, ctx.p
-    t = np.asarray(t, dtype=float)
-    before = t < sc.t_step
-    if sc.kind == "feedforward_step":
-        i = np.where(before, sc.initial_current, ctx.i_ff_target)
-        return i, np.full_like(t, sc.target), np.zeros_like(t)
-    if sc.kind == "current_step":
-        i = np.where(before, sc.initial_current, float(sc.current or 0.0))
-        return i, np.full_like(t, np.nan), np.zeros_like(t)
-    if not sc.closed_loop:
-        assert sc.profile is not None
-        return _profile_value(sc.profile, t), np.full_like(t, np.nan), np.zeros_like(t)
-    sp = np.full_like(t, sc.target) if sc.kind == "angle_step" else _profile_value(sc.profile, t)  # type: ignore[arg-type]
+
+def _law_angle_step(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    sc = ctx.sc
+    return np.full_like(t, sc.target), np.where(t < sc.t_step, sc.initial_current, np.nan)
+
+
+def _law_current_step(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    sc = ctx.sc
+    return np.full_like(t, np.nan), np.where(t < sc.t_step, sc.initial_current, float(sc.current or 0.0))
+
+
+def _law_profile_current(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    assert ctx.sc.profile is not None
+    return np.full_like(t, np.nan), _profile_value(ctx.sc.profile, t)
+
+
+def _law_profile_setpoint(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    assert ctx.sc.profile is not None
+    return _profile_value(ctx.sc.profile, t), np.full_like(t, np.nan)
+
+
+_LAWS: dict[int, Callable[[np.ndarray, Context], tuple[Any, Any]]] = {
+    kinds.LAW_FEEDFORWARD_STEP: _law_feedforward_step,
+    kinds.LAW_ANGLE_STEP: _law_angle_step,
+    kinds.LAW_CURRENT_STEP: _law_current_step,
+    kinds.LAW_PROFILE_CURRENT: _law_profile_current,
+    kinds.LAW_PROFILE_SETPOINT: _law_profile_setpoint,
+}
+if set(_LAWS) != set(range(len(kinds.LAWS))):
+    raise RuntimeError("model.system._LAWS must implement every law of model.kinds.LAWS")
+
+
+def _pid(sp: Any, x: Any, ctx: Context) -> tuple[Any, Any]:
+    """The closed-loop current and the integrator rate (clamping anti-windup)."""
+    p, c = ctx.p, ctx.sc.controller
     y, v, xi = x[1], x[2], x[3]
     theta = ctx.theta(y)
     e = sp - theta
-    c = sc.controller
     ff = ctx.feedforward(sp) if c.feedforward else 0.0
     u = ff + c.kp * e + c.ki * xi - c.kd * v / dy_dtheta(theta, p)
     i = np.clip(u, 0.0, p.i_max)
     windup = ((u >= p.i_max) & (e > 0)) | ((u <= 0.0) & (e < 0))
-    dxi = np.where(windup | (c.ki == 0.0), 0.0, e)
-    if sc.kind == "angle_step":
-        i = np.where(before, sc.initial_current, i)
-        dxi = np.where(before, 0.0, dxi)
-    return i, sp, dxi
+    return i, np.where(windup | (c.ki == 0.0), 0.0, e)
+
+
+def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
+    """Commanded current (A), setpoint (rad) and integrator rate at time(s) t and state(s) x.
+
+    Vectorised: t of shape (n,) with x of shape (5, n) evaluates a whole run at once.
+    The scenario's law (:data:`model.kinds.LAWS`) gives the setpoint and the current where it
+    sets it; closed loop, elsewhere ``i = clip(i_ff(sp) + kp e + ki xi - kd dtheta/dt, 0, i_max)``,
+    e = sp - theta, the integrator stopped while the current saturates in the direction of the
+    error (clamping anti-windup) and where the law sets the current.
+    """
+    t = np.asarray(t, dtype=float)
+    law = ctx.sc.law
+    sp, i_set = _LAWS[law.number](t, ctx)
+    if not law.closed_loop:
+        return i_set, sp, np.zeros_like(t)
+    i, dxi = _pid(sp, x, ctx)
+    held = ~np.isnan(i_set)
+    return np.where(held, i_set, i), sp, np.where(held, 0.0, dxi)
 
 
 def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
@@ -213,16 +329,28 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     return np.array([dp2, dy, dv, dxi, di], dtype=float)
 
 
-def _net_drive(x: np.ndarray, ctx: Context) -> float:
+def net_drive(x: np.ndarray, ctx: Context) -> float:
+    """The drive force on the piston at state x (:func:`model.actuator.drive_force`)."""
     return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p))
 
 
-def _mode_at_rest(x: np.ndarray, ctx: Context) -> int:
-    """The mode of a piston at rest at state x (on a stop it stays unless forces overcome friction)."""
-    if x[1] <= 0.0 and _net_drive(x, ctx) <= ctx.f_static:
-        return LOW
-    if x[1] >= ctx.stroke and -_net_drive(x, ctx) <= ctx.f_static:
-        return HIGH
+def guard(ev: int, x: np.ndarray, ctx: Context) -> float:
+    """Event ``ev``'s function (a row of :data:`model.hybrid.EVENTS`) at state x."""
+    e = EVENTS[ev]
+    g = e.y * float(x[1])
+    if e.net != 0.0:
+        g += e.net * net_drive(x, ctx)
+    return g + e.stroke * ctx.stroke + e.fstatic * ctx.f_static
+
+
+def initial_mode(x: np.ndarray, ctx: Context) -> int:
+    """The mode of a piston at rest at state x: the first mode of :data:`model.hybrid.MODES` that
+    holds it (its rest condition true, none of its events due), else ``FREE``."""
+    for m, mode in enumerate(MODES):
+        if mode.moves or mode.rest_y * float(x[1]) + mode.rest_stroke * ctx.stroke > 0.0:
+            continue
+        if all(guard(ev, x, ctx) <= 0.0 for ev in events_of(m)):
+            return m
     return FREE
 
 
@@ -236,25 +364,18 @@ def initial_state(ctx: Context) -> np.ndarray:
     return np.array([p2, float(y_of_theta(th, p)), 0.0, 0.0, sc.initial_current])
 
 
-def _events(ctx: Context, mode: int) -> list[Callable[..., float]]:
-    if mode == FREE:
+def _events(at: Callable[[float], Context], mode: int) -> list[Callable[..., float]]:
+    """scipy event functions for the events watched in ``mode`` (terminal, with their direction);
+    ``at(t)`` is the context at time t."""
+    out = []
+    for ev in events_of(mode):
 
-        def hit_low(t: float, x: np.ndarray) -> float:
-            return float(x[1])
+        def g(t: float, x: np.ndarray, _ev: int = ev) -> float:
+            return guard(_ev, x, at(t))
 
-        def hit_high(t: float, x: np.ndarray) -> float:
-            return float(x[1] - ctx.stroke)
-
-        hit_low.terminal, hit_low.direction = True, -1  # type: ignore[attr-defined]
-        hit_high.terminal, hit_high.direction = True, 1  # type: ignore[attr-defined]
-        return [hit_low, hit_high]
-    sign = 1.0 if mode == LOW else -1.0
-
-    def release(t: float, x: np.ndarray) -> float:
-        return sign * _net_drive(x, ctx) - ctx.f_static
-
-    release.terminal, release.direction = True, 1  # type: ignore[attr-defined]
-    return [release]
+        g.terminal, g.direction, g.row = True, EVENTS[ev].direction, ev  # type: ignore[attr-defined]
+        out.append(g)
+    return out
 
 
 @lru_cache(maxsize=64)
@@ -272,8 +393,14 @@ def time_grid(t_end: float, n_points: int | None = None, dt: float | None = None
     return grid
 
 
-_METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": DOP853}
+_METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "DOP853": DOP853}  # scipy's
+if {*_METHODS, COMPILED_METHOD} != set(get_args(SolverMethod)):
+    raise RuntimeError("model.system._METHODS and model.scenario.SolverMethod list different methods")
 CHUNK_SAMPLES = 50  # samples per yielded chunk (a chunk also ends at the end of the run)
+_CHATTER = (
+    "the piston chatters on an end stop (too many contacts); tighten the solver tolerances or "
+    "change the friction"
+)
 
 
 def _crossed(g0: float, g1: float, direction: int) -> bool:
@@ -283,121 +410,295 @@ def _crossed(g0: float, g1: float, direction: int) -> bool:
     return up if direction > 0 else down
 
 
-def integrate_iter(
-    ctx: Context, t_eval: np.ndarray, events: list[dict[str, Any]], stats: dict[str, Any]
-) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Integrate the hybrid system, yielding ``(t, X)`` chunks of the output grid as the
-    integrator passes them (X has shape (5, n)). End-stop contacts and releases are appended to
-    ``events``, solver statistics to ``stats``.
+def _atol(ctx: Context) -> np.ndarray:
+    return np.array([ctx.sc.solver.atol[s] for s in STATES])
 
-    The integrator (scipy's LSODA by default) is stepped directly; samples come from its dense
-    output, events are located on it with Brent's method, so the samples do not depend on how
-    they are chunked.
+
+class ScipyRun:
+    """One hybrid integration on the scipy path (the reference), advanced chunk by chunk.
+
+    The segments, the events and the output samples of this path, and nowhere else: a scipy
+    integrator (``method``, default the scenario's) is stepped directly; samples come from its
+    dense output and events are located on it with Brent's method, so the samples do not depend
+    on how they are chunked. The interface is :class:`model.compiled.CompiledRun`'s:
+    ``advance(max_samples)`` returns the next samples ``(t, X)`` (at least ``max_samples`` of
+    them, after a whole step, or those up to the end), ``done``, ``x``, ``mode``, ``t``, ``h``,
+    ``events()`` and ``stats()``. Raises :class:`ModelError` when the integrator fails, the
+    piston chatters or the wall-time ``deadline`` (``time.monotonic()``) passes.
     """
-    sv = ctx.sc.solver
-    atol = np.array([sv.atol[s] for s in STATES])
-    x = initial_state(ctx)
-    mode = _mode_at_rest(x, ctx)
-    t0, t_end = 0.0, float(t_eval[-1])
-    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
-    nfev = segments = stalls = 0
-    k = 0  # next output sample
-    buf_t: list[float] = []
-    buf_x: list[np.ndarray] = []
 
-    def emit(upto: float, dense: Any, exact: tuple[float, np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        ctx: Context,
+        x0: np.ndarray,
+        mode0: int,
+        t_eval: np.ndarray,
+        t0: float = 0.0,
+        *,
+        method: str | None = None,
+        h: float | None = None,
+        deadline: float | None = None,
+    ) -> None:
+        self.ctx, self.t_eval, self.deadline = ctx, t_eval, deadline
+        self.method = ctx.sc.solver.method if method is None else method
+        self.x, self.mode, self.t, self.h = np.array(x0, dtype=float), mode0, t0, h
+        self._h0 = h if h is not None and h > 0 else None
+        self.k = 0  # next output sample
+        self.nfev = self.segments = self.stalls = 0
+        self._breaks = [b for b in ctx.schedule.breaks if b > t0]  # the changes' time events ahead
+        self._t_seg = t0  # the last time event passed: the changes with onsets up to it act
+        self._events: list[dict[str, Any]] = []
+        self._buf_t: list[float] = []
+        self._buf_x: list[np.ndarray] = []
+        self._steps = self._integrate()
+        self.done = False
+
+    def advance(self, max_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        while not self.done and len(self._buf_t) < max_samples:
+            self.done = next(self._steps, True) is True
+        t, X = np.array(self._buf_t), np.array(self._buf_x).T.reshape(len(STATES), -1)
+        self._buf_t.clear()
+        self._buf_x.clear()
+        return t, X
+
+    def events(self) -> list[dict[str, Any]]:
+        return self._events
+
+    def stats(self) -> dict[str, int]:
+        return {"nfev": int(self.nfev), "segments": self.segments}
+
+    def _ctx(self, t: float) -> Context:
+        """The context at time t in the present segment (the run's changes applied)."""
+        return context_at(self.ctx, t, self._t_seg)
+
+    def _emit(self, upto: float, dense: Any, exact: tuple[float, np.ndarray] | None = None) -> None:
         """Buffer the output samples up to ``upto`` from the dense output (or the exact state)."""
-        nonlocal k
-        while k < len(t_eval) and t_eval[k] <= upto:
-            tk = float(t_eval[k])
+        t_eval = self.t_eval
+        while self.k < len(t_eval) and t_eval[self.k] <= upto:
+            tk = float(t_eval[self.k])
             xk = exact[1] if exact is not None and (dense is None or tk == exact[0]) else dense(tk)
-            buf_t.append(tk)
-            buf_x.append(np.asarray(xk, dtype=float))
-            k += 1
+            self._buf_t.append(tk)
+            self._buf_x.append(np.asarray(xk, dtype=float))
+            self.k += 1
 
-    def flush(force: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
-        if buf_t and (force or len(buf_t) >= CHUNK_SAMPLES):
-            X = np.array(buf_x).T
-            X[1] = np.clip(X[1], 0.0, ctx.stroke)
-            out = (np.array(buf_t), X)
-            buf_t.clear()
-            buf_x.clear()
-            return out
-        return None
+    def _solver(self) -> Any:
+        ctx, sv = self.ctx, self.ctx.sc.solver
+        mode, at = self.mode, self._ctx
 
-    while t0 < t_end:
-        segments += 1
-        if segments > 2000 or stalls > 50:
-            raise ModelError(
-                "the piston chatters on an end stop (too many contacts); tighten the solver "
-                "tolerances or change the friction"
-            )
-        seg_mode = mode
+        def fun(t: float, xx: np.ndarray) -> np.ndarray:
+            return rhs(t, xx, at(t), mode)
 
-        def fun(t: float, xx: np.ndarray, _m: int = seg_mode) -> np.ndarray:
-            return rhs(t, xx, ctx, _m)
-
-        options: dict[str, Any] = {"rtol": sv.rtol, "atol": atol}
+        options: dict[str, Any] = {"rtol": sv.rtol, "atol": _atol(ctx)}
         if sv.max_step is not None:
             options["max_step"] = sv.max_step
-        solver = _METHODS[sv.method](fun, t0, x, t_end, **options)
-        evs = _events(ctx, mode)
-        emit(t0, None, (t0, x.copy()))
-        g = [e(t0, x) for e in evs]
-        hit = None
-        while solver.status == "running":
-            t_old = solver.t
-            solver.step()
-            if solver.status == "failed":
-                raise ModelError(f"the integrator failed at t = {solver.t:.4g} s: {solver.message}")
-            if deadline is not None and time.monotonic() > deadline:
-                raise ModelError(
-                    f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {solver.t:.4g} s"
-                )
-            dense = solver.dense_output()
-            g_new = [e(solver.t, solver.y) for e in evs]
-            roots = []
-            for j, e in enumerate(evs):
-                if _crossed(g[j], g_new[j], e.direction):  # type: ignore[attr-defined]
-                    if g[j] == 0.0:
-                        roots.append((t_old, j))
-                    else:
-                        tr = brentq(lambda tt, _e=e, _d=dense: _e(tt, _d(tt)), t_old, solver.t, xtol=1e-12)
-                        roots.append((tr, j))
-            g = g_new
-            if roots:
-                hit = min(roots)
-                emit(hit[0], dense)
+        if self._h0 is not None:  # a caller's step, for the first segment (a later one starts afresh)
+            options["first_step"] = min(self._h0, float(self.t_eval[-1]) - self.t)
+            self._h0 = None
+        return _METHODS[self.method](fun, self.t, self.x, float(self.t_eval[-1]), **options)
+
+    def _integrate(self) -> Iterator[None]:
+        """The segments until the end: yields after each step (the driver of :meth:`advance`)."""
+        t_end = float(self.t_eval[-1])
+        new_segment = True
+        while self.t < t_end:
+            if new_segment:  # a hybrid segment (a change's time event continues the segment)
+                self.segments += 1
+                if self.segments > MAX_SEGMENTS or self.stalls > MAX_STALLS:
+                    raise ModelError(_CHATTER)
+            end = yield from self._segment()
+            if end is None:
                 break
-            emit(solver.t, dense, (solver.t, solver.y.copy()))
-            chunk = flush()
-            if chunk is not None:
-                yield chunk
-        nfev += solver.nfev
-        if hit is None:
-            break
-        te, which = hit
+            t_hit, row, dense, exact = end
+            new_segment = row >= 0
+            if new_segment:
+                self._terminal_event(t_hit, row, dense)
+            else:
+                self._time_event(t_hit, dense, exact)
+
+    def _segment(self) -> Generator[None, None, tuple[float, int, Any, Any] | None]:
+        """One solver run in the present mode until an event ``(t, row, dense output, None)``, a
+        change's time event ``(t, -1, dense output, (t_step_end, x_step_end))``, or the end (None)."""
+        solver = self._solver()
+        evs = _events(self._ctx, self.mode)
+        self._emit(self.t, None, (self.t, self.x.copy()))
+        g = [e(self.t, self.x) for e in evs]
+        try:
+            while solver.status == "running":
+                t_old = solver.t
+                self._step(solver)
+                dense = solver.dense_output()
+                g_new = [e(solver.t, solver.y) for e in evs]
+                hit = self._first_root(evs, g, g_new, t_old, solver.t, dense)
+                g = g_new
+                if self._breaks and self._breaks[0] <= solver.t and (hit is None or self._breaks[0] < hit[0]):
+                    hit = (self._breaks[0], -1)
+                if hit is not None:
+                    exact = (solver.t, solver.y.copy()) if hit[1] < 0 else None  # a time event
+                    self._emit(hit[0], dense, exact)
+                    return hit[0], hit[1], dense, exact
+                self._emit(solver.t, dense, (solver.t, solver.y.copy()))
+                yield
+            self.t, self.x = float(solver.t), np.asarray(solver.y, dtype=float).copy()
+            return None
+        finally:
+            self.nfev += solver.nfev
+            self.h = solver.step_size if solver.step_size else self.h
+
+    def _time_event(self, tb: float, dense: Any, exact: tuple[float, np.ndarray]) -> None:
+        """A change's onset or a ramp's end: the state there, and the changes of the new segment."""
+        self.x = exact[1] if tb == exact[0] else np.asarray(dense(tb), dtype=float).copy()
+        self.t = self._t_seg = tb
+        self._breaks.pop(0)
+
+    def _step(self, solver: Any) -> None:
+        solver.step()
+        if solver.status == "failed":
+            raise ModelError(f"the integrator failed at t = {solver.t:.4g} s: {solver.message}")
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            raise ModelError(
+                f"the run exceeded its wall-time budget of {self.ctx.sc.solver.max_wall_time:g} s "
+                f"at t = {solver.t:.4g} s"
+            )
+
+    @staticmethod
+    def _first_root(
+        evs: list[Any], g: list[float], g_new: list[float], t_old: float, t_new: float, dense: Any
+    ) -> tuple[float, int] | None:
+        roots = []
+        for j, e in enumerate(evs):
+            if not _crossed(g[j], g_new[j], e.direction):
+                continue
+            if g[j] == 0.0:
+                roots.append((t_old, e.row))
+            else:
+                tr = brentq(lambda tt, _e=e: _e(tt, dense(tt)), t_old, t_new, xtol=EVENT_TOL)
+                roots.append((tr, e.row))
+        return min(roots) if roots else None
+
+    def _terminal_event(self, te: float, ev: int, dense: Any) -> None:
+        """Reset the state at event ``ev`` (model.hybrid.EVENTS), switch the mode, log the event."""
+        e = EVENTS[ev]
         xe = np.asarray(dense(te), dtype=float).copy()
-        stalls = stalls + 1 if te - t0 < 1e-9 else 0
-        if mode == FREE:
-            xe[1] = 0.0 if which == 0 else ctx.stroke
+        self.stalls = self.stalls + 1 if te - self.t < STALL_TIME else 0
+        if not math.isnan(e.impact):  # an inelastic impact
+            xe[1] = e.impact * self.ctx.stroke
             xe[2] = 0.0
-            mode = _mode_at_rest(xe, ctx)
-            events.append({"t": te, "event": "closed stop" if which == 0 else "open stop"})
-        else:
-            events.append({"t": te, "event": "leaves closed stop" if mode == LOW else "leaves open stop"})
-            mode = FREE
-        t0, x = te, xe
-    chunk = flush(force=True)
-    if chunk is not None:
-        yield chunk
-    stats.update(nfev=int(nfev), segments=segments, method=sv.method)
+        self._events.append({"t": te, "event": e.name})
+        self.mode = e.to if e.to != REST else initial_mode(xe, self._ctx(te))
+        self.t, self.x = te, xe
+        if self._breaks and self._breaks[0] == te:  # a change's time event at the same instant
+            self._t_seg = self._breaks.pop(0)
 
 
 _COMPILED_STATUS = {
     compiled.ST_FAILED: "the step size fell below the resolution of t",
     compiled.ST_MAXSTEPS: "too many steps",
 }
+
+
+class _Compiled:
+    """:class:`model.compiled.CompiledRun` with its statuses raised as :class:`ModelError`."""
+
+    def __init__(
+        self, ctx: Context, x0: np.ndarray, mode0: int, t_eval: np.ndarray, t0: float, h: float | None
+    ):
+        self.run = compiled.CompiledRun(ctx, x0, mode0, t_eval, _atol(ctx), t0=t0)
+        if h is not None and h > 0:
+            self.run.S[compiled.S_H] = h
+
+    @property
+    def done(self) -> bool:
+        return self.run.done
+
+    def advance(self, max_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        t, X = self.run.advance(max_samples)
+        status = self.run.status
+        if status == compiled.ST_CHATTER:
+            raise ModelError(_CHATTER)
+        if status in _COMPILED_STATUS:
+            t_now = float(self.run.S[compiled.S_T])
+            raise ModelError(f"the integrator failed at t = {t_now:.4g} s: {_COMPILED_STATUS[status]}")
+        return t, X
+
+    def events(self) -> list[dict[str, Any]]:
+        return self.run.events()
+
+    def stats(self) -> dict[str, int]:
+        return self.run.stats()
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.run.x
+
+    @property
+    def mode(self) -> int:
+        return int(self.run.J[compiled.J_MODE])
+
+    @property
+    def h(self) -> float:
+        return float(self.run.S[compiled.S_H])
+
+
+def _run(
+    ctx: Context,
+    x0: np.ndarray,
+    mode0: int,
+    t_eval: np.ndarray,
+    t0: float = 0.0,
+    *,
+    method: str | None = None,
+    h: float | None = None,
+    deadline: float | None = None,
+) -> ScipyRun | _Compiled:
+    """The run of the path that ``method`` (default: the scenario's) names."""
+    method = ctx.sc.solver.method if method is None else method
+    if method == COMPILED_METHOD:
+        return _Compiled(ctx, x0, mode0, t_eval, t0, h)
+    return ScipyRun(ctx, x0, mode0, t_eval, t0, method=method, h=h, deadline=deadline)
+
+
+def _iterate(
+    ctx: Context,
+    t_eval: np.ndarray,
+    events: list[dict[str, Any]],
+    stats: dict[str, Any],
+    chunk: int,
+    method: str,
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Either path from the initial state: chunks of samples (stroke clipped to the stops)."""
+    sv = ctx.sc.solver
+    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
+    if deadline is not None:
+        chunk = min(chunk, 2000)  # look at the clock now and then
+    x = initial_state(context_at(ctx, 0.0))
+    run = _run(ctx, x, initial_mode(x, context_at(ctx, 0.0)), t_eval, method=method, deadline=deadline)
+    n_events = 0
+    while not run.done:
+        t, X = run.advance(chunk)
+        new = run.events()
+        events.extend(new[n_events:])
+        n_events = len(new)
+        if deadline is not None and time.monotonic() > deadline:
+            t_now = float(t[-1]) if t.size else 0.0
+            raise ModelError(
+                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t_now:.4g} s"
+            )
+        if t.size:
+            X = X.copy()
+            X[1] = np.clip(X[1], 0.0, ctx.stroke)
+            yield t, X
+    stats.update(run.stats(), method=method)
+
+
+def integrate_iter(
+    ctx: Context, t_eval: np.ndarray, events: list[dict[str, Any]], stats: dict[str, Any]
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Integrate the hybrid system on the scipy path (:class:`ScipyRun`, the scenario's method),
+    yielding ``(t, X)`` chunks of the output grid as the integrator passes them (X has shape
+    (5, n)). End-stop contacts and releases are appended to ``events``, solver statistics to
+    ``stats``. The samples do not depend on how they are chunked.
+    """
+    yield from _iterate(ctx, t_eval, events, stats, CHUNK_SAMPLES, ctx.sc.solver.method)
 
 
 def integrate_iter_compiled(
@@ -412,68 +713,36 @@ def integrate_iter_compiled(
     Each chunk holds at least ``chunk`` samples (the integrator stops after a whole step) and the
     run resumes exactly where it stopped, so the samples do not depend on ``chunk``.
     """
-    sv = ctx.sc.solver
-    atol = np.array([sv.atol[s] for s in STATES])
-    x = initial_state(ctx)
-    P = ctx.packed[0]
-    run = compiled.CompiledRun(ctx, x, compiled.mode_at_rest(x, P, ctx.theta_grid, ctx.y_grid), t_eval, atol)
-    deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
-    if deadline is not None:
-        chunk = min(chunk, 2000)  # look at the clock now and then
-    n_events = 0
-    while not run.done:
-        t, X = run.advance(chunk)
-        new = run.events()
-        events.extend(new[n_events:])
-        n_events = len(new)
-        status = run.status
-        t_now = float(run.S[compiled.S_T])
-        if status == compiled.ST_CHATTER:
-            raise ModelError(
-                "the piston chatters on an end stop (too many contacts); tighten the solver "
-                "tolerances or change the friction"
-            )
-        if status in _COMPILED_STATUS:
-            raise ModelError(f"the integrator failed at t = {t_now:.4g} s: {_COMPILED_STATUS[status]}")
-        if deadline is not None and time.monotonic() > deadline:
-            raise ModelError(
-                f"the run exceeded its wall-time budget of {sv.max_wall_time:g} s at t = {t_now:.4g} s"
-            )
-        if t.size:
-            X = X.copy()
-            X[1] = np.clip(X[1], 0.0, ctx.stroke)
-            yield t, X
-    stats.update(run.stats(), method="Rodas4")
+    yield from _iterate(ctx, t_eval, events, stats, chunk, COMPILED_METHOD)
 
 
 def advance(
-    ctx: Context, x: np.ndarray, mode: int, t0: float, t1: float, h: float | None = None
-) -> tuple[np.ndarray, int, list[dict[str, Any]], float]:
-    """Advance a hybrid state from ``t0`` to ``t1`` on the compiled path (live sessions).
+    ctx: Context,
+    x: np.ndarray,
+    mode: int,
+    t0: float,
+    t1: float,
+    h: float | None = None,
+    *,
+    method: str = COMPILED_METHOD,
+) -> tuple[np.ndarray, int, list[dict[str, Any]], float | None]:
+    """Advance a hybrid state from ``t0`` to ``t1`` (live sessions, co-simulation).
 
-    Returns ``(x, mode, events, h)``: the state at t1 (stroke clipped to the stops), the segment
-    mode there (``FREE``, ``LOW``, ``HIGH``), the end-stop events on the way and the step size
-    to pass as ``h`` to the next call (so a run of short calls does not restart from tiny steps).
-    Raises :class:`ModelError` as :func:`simulate` does.
+    ``method``: ``"Rodas4"`` (default) the compiled path, or one of scipy's (the reference path,
+    :class:`ScipyRun`); the hybrid logic is each path's one driver. Returns ``(x, mode, events,
+    h)``: the state at t1 (stroke clipped to the stops), the segment mode there (``FREE``,
+    ``LOW``, ``HIGH``), the end-stop events on the way and the step size to pass as ``h`` to the
+    next call (so a run of short calls does not restart from tiny steps). Raises
+    :class:`ModelError` as :func:`simulate` does.
     """
-    sv = ctx.sc.solver
-    atol = np.array([sv.atol[s] for s in STATES])
-    run = compiled.CompiledRun(ctx, x, mode, np.array([t0, t1]), atol, t0=t0)
-    if h is not None and h > 0:
-        run.S[compiled.S_H] = h
-    run.advance(2)
-    status = run.status
-    if status == compiled.ST_CHATTER:
-        raise ModelError("the piston chatters on an end stop (too many contacts)")
-    if status in _COMPILED_STATUS:
-        raise ModelError(
-            f"the integrator failed at t = {run.S[compiled.S_T]:.4g} s: {_COMPILED_STATUS[status]}"
-        )
-    x_new = run.x.copy()
+    run = _run(ctx, x, mode, np.array([t0, t1]), t0, method=method, h=h)
+    while not run.done:
+        run.advance(2)
+    x_new = np.array(run.x, dtype=float)
     x_new[1] = min(max(x_new[1], 0.0), ctx.stroke)
     if not np.all(np.isfinite(x_new)):
         raise ModelError("the run produced non-finite values; check the parameters and tolerances")
-    return x_new, int(run.J[compiled.J_MODE]), run.events(), float(run.S[compiled.S_H])
+    return x_new, run.mode, run.events(), run.h
 
 
 def warm_up() -> None:
@@ -487,7 +756,19 @@ def warm_up() -> None:
 
 
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
-    """Every named series from the states, evaluated with the same functions as the ODE."""
+    """Every named series from the states, evaluated with the same functions as the ODE (and
+    with the run's changes in effect at each sample)."""
+    if ctx.schedule.rows:
+        parts = [_series(t[k : k + 1], X[:, k : k + 1], context_at(ctx, float(t[k]))) for k in range(t.size)]
+        return (
+            {name: np.concatenate([s[name] for s in parts]) for name in parts[0]}
+            if parts
+            else _series(t, X, ctx)
+        )
+    return _series(t, X, ctx)
+
+
+def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
     p = ctx.p
     p2, y, v = X[0], X[1], X[2]
     theta = ctx.theta(y)
@@ -514,8 +795,8 @@ def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.
     P, times, values = ctx.packed
     out = np.empty((8, t.size))
     compiled.series_into(
-        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P,
-        ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out,
+        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P, np.empty_like(P),
+        ctx.packed_schedule[0], ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, np.empty(5), out,
     )  # fmt: skip
     q1, q2, x1, current, theta, f, m, sp = out
     return {
@@ -560,7 +841,7 @@ class Simulation:
         self.stats: dict[str, Any] = {}
         self._t: list[np.ndarray] = []
         self._x: list[np.ndarray] = []
-        self._compiled = self.scenario.solver.method == "Rodas4"
+        self._compiled = self.scenario.solver.method == COMPILED_METHOD
         self._started = False
         self._iter = self._raw(CHUNK_SAMPLES)
 
