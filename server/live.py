@@ -44,7 +44,6 @@ from model import ModelError, Scenario, ServoParams
 from model.params import range_text
 from model.scenario import COMPILED_METHOD
 from model.system import (
-    STATES,
     Context,
     advance,
     command,
@@ -89,7 +88,6 @@ class LiveSession:
         self.speed = speed
         self.paused = False
         self.ctx = make_context(self.params, self._scenario())
-        self.atol = np.array([self.ctx.sc.solver.atol[s] for s in STATES])
         self.reset()
 
     # --- inputs ---
