@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .metrics import StepMetrics
 
@@ -25,6 +27,19 @@ SERIES: dict[str, tuple[str, str, str]] = {
     "setpoint": ("rad", "deg", "angle setpoint (the target, open loop too)"),
 }
 METRIC_SERIES = ("p2", "y", "theta")
+
+# name -> f(series, params): a series computed from the others with numpy, after either path has
+# produced its series, so that it needs no twin. A new series of this kind is its row in SERIES
+# and its entry here (docs/architecture.md); a series that needs the integrator's states inside
+# the step is computed in model.system._series and its twin model.compiled.series_into.
+DERIVED: dict[str, Callable[[Mapping[str, NDArray[np.float64]], Any], NDArray[np.float64]]] = {}
+
+
+def with_derived(series: dict[str, NDArray[np.float64]], params: Any) -> dict[str, NDArray[np.float64]]:
+    """``series`` with every :data:`DERIVED` series added (in place), computed from the others."""
+    for name, fn in DERIVED.items():
+        series[name] = np.asarray(fn(series, params), dtype=float)
+    return series
 
 
 def series_table() -> dict[str, dict[str, Any]]:

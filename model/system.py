@@ -68,7 +68,7 @@ from .inputs import SCENARIO_INPUTS, Change, Schedule, schedule
 from .linkage import check_assembly, dy_dtheta, y_of_theta
 from .metrics import step_metrics
 from .params import ServoParams, error_line
-from .results import METRIC_SERIES, SimResult
+from .results import METRIC_SERIES, SimResult, with_derived
 from .scenario import COMPILED_METHOD, Profile, Scenario, SolverMethod
 from .torque_motor import armature_rate, current_for_gap, gap
 
@@ -855,7 +855,7 @@ class Simulation:
         self._started = True
         series_fn = series_compiled if self._compiled else series_of
         for t, X in self._iter:
-            series = series_fn(t, X, self.ctx)
+            series = with_derived(series_fn(t, X, self.ctx), self.params)
             _check_finite(series)
             self._t.append(t)
             self._x.append(X)
@@ -872,7 +872,7 @@ class Simulation:
             self._x.append(X)
         t = np.concatenate(self._t)
         X = np.concatenate(self._x, axis=1)
-        series = (series_compiled if self._compiled else series_of)(t, X, self.ctx)
+        series = with_derived((series_compiled if self._compiled else series_of)(t, X, self.ctx), self.params)
         _check_finite(series)
         metrics = {k: step_metrics(t, series[k], t_step=self.scenario.t_step) for k in METRIC_SERIES}
         return SimResult(

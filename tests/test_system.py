@@ -171,3 +171,15 @@ def test_armature_lag_delays_the_current():
     r = simulate(p, Scenario(kind="current_step", current="30 mA", t_end=0.5), n_points=5001)
     k = np.searchsorted(r.t, 0.02)
     assert r["current"][k] == pytest.approx(0.03 * (1 - math.exp(-1)), rel=0.02)
+
+
+def test_a_derived_series_needs_no_twin(monkeypatch):
+    """A series computed from the others (model.results.DERIVED) comes out of both paths."""
+    from model import results
+
+    monkeypatch.setitem(results.SERIES, "Qnet", ("kg/s", "g/s", "net mass flow into the chamber"))
+    monkeypatch.setitem(results.DERIVED, "Qnet", lambda s, p: s["Q1"] - s["Q2"])
+    for method in ("Rodas4", "LSODA"):
+        r = simulate(ServoParams(), Scenario(kind="angle_step", t_end=0.3, solver={"method": method}))
+        np.testing.assert_array_equal(r["Qnet"], r["Q1"] - r["Q2"])
+        assert r.to_dict(["Qnet"])["units"]["Qnet"] == "kg/s"
