@@ -7,16 +7,43 @@ measured from the step (``t_step``, 0 by default) and crossing times are interpo
 between samples.
 
 The paper's "response time" (0.632 s at the baseline) is ``settling_time_2pct`` of p2.
+
+Settled or not
+--------------
+Every metric set says whether the signal ``settled`` and, if not, the ``reason``, one of a closed
+list (:data:`REASONS`; add to it only with a documented reason), with its figures in ``detail``:
+
+``limit_cycle``
+    Two or more exits from the 2 % band in the second half of the run. ``detail``: ``min``,
+    ``max`` (of the signal over the second half), ``amplitude`` (half of max - min) and
+    ``period`` (the mean time between upward crossings of the middle level; null with fewer than
+    two).
+``still_moving``
+    The signal's rate over the last 10 % of the run (a least-squares slope) would carry it out of
+    the 2 % band within another tenth of the run, or it enters its 2 % band only within the last
+    5 % of the run (the older rule, which is the same fact seen from the band). ``detail``:
+    ``rate`` (signal units per second).
+``saturated``
+    The current sits at a limit (0 or i_max) over the last 10 % of the run while the signal has
+    not settled, or ends on a stop (the run decides: :func:`judge`).
+``on_stop``
+    The plate ends on an end stop while the target lies inside the travel (the run decides:
+    :func:`judge`; only the kinds with a target).
+
+The first that applies, in the order limit_cycle, saturated, still_moving, on_stop, is the reason.
+A signal that has not settled has null settling times; the rise time, t63 and overshoot keep
+their stepinfo definitions (the page flags them).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 METRIC_NAMES = (
     "initial_value",
@@ -29,7 +56,11 @@ METRIC_NAMES = (
     "undershoot_pct",
     "peak",
     "peak_time",
+    "settled",
+    "reason",
 )
+REASONS = ("limit_cycle", "still_moving", "saturated", "on_stop")
+BAND_SETTLED = 0.02  # the band that decides whether a signal settled (fraction of the change)
 
 
 @dataclass(frozen=True)
@@ -46,6 +77,9 @@ class StepMetrics:
     undershoot_pct: float | None
     peak: float
     peak_time: float
+    settled: bool = True
+    reason: str | None = None
+    detail: dict[str, float | None] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -137,15 +171,68 @@ def step_metrics(t: Any, y: Any, *, t_step: float = 0.0) -> StepMetrics:
     if scale <= 1e-12 * max(1.0, abs(y_final)):
         return StepMetrics(y_init, y_final, None, 0.0, 0.0, None, 0.0, 0.0, peak, peak_time)
     t10, t63, t90 = (_opt(c) for c in crossed)
+    reason, detail = _unsettled(t, y, scale, late=math.isnan(settled[0]))
+    ok = reason is None
     return StepMetrics(
         initial_value=y_init,
         final_value=y_final,
         rise_time=None if t10 is None or t90 is None else t90 - t10,
-        settling_time_2pct=_opt(settled[0]),
-        settling_time_5pct=_opt(settled[1]),
+        settling_time_2pct=_opt(settled[0]) if ok else None,
+        settling_time_5pct=_opt(settled[1]) if ok else None,
         t63=None if t63 is None else t63 - t_step,
         overshoot_pct=float(max(0.0, (s_max - 1.0) * 100.0)),
         undershoot_pct=float(max(0.0, -s_min * 100.0)),
         peak=peak,
         peak_time=peak_time,
+        settled=ok,
+        reason=reason,
+        detail=detail,
+    )
+
+
+def _unsettled(
+    t: NDArray[np.float64], y: NDArray[np.float64], scale: float, *, late: bool
+) -> tuple[str | None, dict[str, float | None] | None]:
+    """The signal's own reason for not settling (limit_cycle or still_moving), or (None, None).
+
+    ``late``: the signal enters its 2 % band only within the last 5 % of the run.
+    """
+    span = t[-1] - t[0]
+    band = BAND_SETTLED * scale
+    second = y[t >= t[0] + 0.5 * span]
+    outside = np.abs(second - y[-1]) > band
+    exits = int(np.count_nonzero(~outside[:-1] & outside[1:]))
+    if exits >= 2:
+        lo, hi = float(second.min()), float(second.max())
+        mid = 0.5 * (lo + hi)
+        t2 = t[t >= t[0] + 0.5 * span]
+        up = np.nonzero((second[:-1] < mid) & (second[1:] >= mid))[0]
+        period = float(np.mean(np.diff(t2[up]))) if up.size >= 2 else None
+        return "limit_cycle", {"min": lo, "max": hi, "amplitude": 0.5 * (hi - lo), "period": period}
+    last = t >= t[-1] - 0.1 * span
+    rate = float(np.polyfit(t[last], y[last], 1)[0]) if np.count_nonzero(last) >= 2 else 0.0
+    if late or abs(rate) * 0.1 * span > band:
+        return "still_moving", {"rate": rate}
+    return None, None
+
+
+def judge(m: StepMetrics, *, saturated: bool = False, on_stop: bool = False) -> StepMetrics:
+    """``m`` with the run's reasons: the current ``saturated`` over the last 10 % of the run, or the
+    plate ``on_stop`` while the target lies inside the travel (see the module docstring).
+
+    >>> m = step_metrics(np.linspace(0, 1, 101), np.linspace(0, 1, 101) ** 0.01)
+    >>> judge(m, on_stop=True).reason, judge(m, on_stop=True).settling_time_2pct
+    ('on_stop', None)
+    """
+    if m.reason == "limit_cycle":
+        return m
+    if saturated and (on_stop or not m.settled):
+        reason = "saturated"
+    elif on_stop and m.settled:
+        reason = "on_stop"
+    else:
+        return m
+    detail = m.detail if reason == "saturated" else None
+    return replace(
+        m, settled=False, reason=reason, detail=detail, settling_time_2pct=None, settling_time_5pct=None
     )

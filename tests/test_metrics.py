@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from model.metrics import step_metrics
+from model.metrics import REASONS, judge, step_metrics
 
 T = np.linspace(0.0, 10.0, 20001)
 
@@ -119,8 +119,76 @@ def test_metrics_match_their_definitions(values, t_step, rounded):
     if ref is None:
         assert m["settling_time_2pct"] == 0.0 and m["rise_time"] is None
         return
+    if not m["settled"]:  # not settled means null, whatever the band says
+        assert m["settling_time_2pct"] is None and m["settling_time_5pct"] is None
+        assert m["reason"] in REASONS
+        ref = {k: v for k, v in ref.items() if not k.startswith("settling")}
     for key, want in ref.items():
         got = m[key]
         assert (got is None) == (want is None), key
         if want is not None:
             assert got == pytest.approx(want, rel=1e-9, abs=1e-12), key
+
+
+# --- settled or not: the closed list of reasons on synthetic signals -------------------------------
+def test_first_order_settles_with_its_closed_form_time():
+    tau = 0.2
+    m = step_metrics(T, 3.0 * (1 - np.exp(-T / tau)))
+    assert m.settled and m.reason is None and m.detail is None
+    assert m.settling_time_2pct == pytest.approx(-tau * np.log(0.02), rel=1e-3)
+
+
+def test_limit_cycle_is_not_settled_and_reports_its_band():
+    # a step to 1 then a sustained oscillation between 0.6 and 1.4 with a 0.8 s period
+    y = np.where(T < 1.0, T, 1.0 + 0.4 * np.sin(2 * np.pi * (T - 1.0) / 0.8))
+    m = step_metrics(T, y)
+    assert not m.settled and m.reason == "limit_cycle"
+    assert m.settling_time_2pct is None and m.settling_time_5pct is None
+    assert m.detail["min"] == pytest.approx(0.6, abs=1e-3)
+    assert m.detail["max"] == pytest.approx(1.4, abs=1e-3)
+    assert m.detail["amplitude"] == pytest.approx(0.4, abs=1e-3)
+    assert m.detail["period"] == pytest.approx(0.8, rel=1e-2)
+    assert m.overshoot_pct is not None  # stepinfo's values stay
+
+
+def test_ramp_still_moving_at_the_end():
+    m = step_metrics(T, 2.0 * T)
+    assert not m.settled and m.reason == "still_moving"
+    assert m.detail["rate"] == pytest.approx(2.0, rel=1e-9)
+    assert m.settling_time_2pct is None
+
+
+def test_slow_creep_within_its_band_but_moving_out_of_it():
+    # settles near 1, then creeps at 0.1/s: within another tenth (1 s) it leaves the 2 % band
+    y = np.minimum(T / 0.5, 1.0) + 0.1 * np.maximum(T - 0.5, 0.0)
+    m = step_metrics(T, y)
+    assert m.reason == "still_moving" and m.settling_time_2pct is None
+
+
+def test_tiny_drift_still_settles():
+    y = 1 - np.exp(-T / 0.3) + 1e-4 * T  # drifts 0.01 % of the change a second
+    assert step_metrics(T, y).settled
+
+
+def test_a_step_that_ends_on_a_stop():
+    m = step_metrics(T, np.minimum(T / 0.5, 1.0))  # flat on the stop: settled by the signal alone
+    assert m.settled
+    on = judge(m, on_stop=True)
+    assert not on.settled and on.reason == "on_stop" and on.settling_time_2pct is None
+    assert on.rise_time == m.rise_time  # the stepinfo values stay
+    sat = judge(m, on_stop=True, saturated=True)
+    assert sat.reason == "saturated"
+    assert judge(m, saturated=True).settled  # saturated but settled at its target: fine
+
+
+def test_judge_keeps_a_limit_cycle():
+    y = np.where(T < 1.0, T, 1.0 + 0.4 * np.sin(2 * np.pi * (T - 1.0) / 0.8))
+    assert judge(step_metrics(T, y), saturated=True, on_stop=True).reason == "limit_cycle"
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0.01, 0.5), st.floats(1e-3, 1e3), st.floats(-1e5, 1e5))
+def test_first_order_settles_for_any_scale(tau, gain, offset):
+    m = step_metrics(T, offset + gain * (1 - np.exp(-T / tau)))
+    assert m.settled
+    assert m.settling_time_2pct == pytest.approx(-tau * np.log(0.02), rel=2e-3, abs=2e-3)
