@@ -137,10 +137,22 @@ def page(base_url: str):
         ctx.on("request", lambda r: foreign.append(r.url) if _foreign(r.url, base_url) else None)
         pg.foreign = foreign  # type: ignore[attr-defined]
         pg.set_default_timeout(60_000)
+        # record what the page sends over its scene channel (WS /dashboard/scene)
+        pg.add_init_script(SCENE_SPY)
         pg.goto(base_url + "/")
         yield pg
         ctx.close()
         browser.close()
+
+
+SCENE_SPY = """
+window.__sceneSent = [];
+const send = WebSocket.prototype.send;
+WebSocket.prototype.send = function (data) {
+  if (String(this.url).includes("/dashboard/scene")) window.__sceneSent.push(String(data));
+  return send.call(this, data);
+};
+"""
 
 
 def _foreign(url: str, base_url: str) -> bool:
@@ -249,7 +261,8 @@ def test_run_fills_plots(page):
     assert len(body["series"]["t"]) == 601 and "metrics" in body
     with page.expect_download() as dl:
         page.click("#export-csv")
-    header = Path(dl.value.path()).read_text().splitlines()[0]
+    first, header = Path(dl.value.path()).read_text().splitlines()[:2]
+    assert first.startswith("# apu-servo format_version=")  # the versions line (docs/api.md)
     assert header.startswith("t [s],p2 [Pa]")
     # the time cursor follows the clock
     page.evaluate("setPlaying(false); setTime(1.5)")
@@ -377,6 +390,22 @@ def test_two_pages_have_their_own_scenes(page, base_url):
         other.close()
 
 
+def test_share_link_carries_the_versions(page, base_url):
+    v = page.evaluate("S.meta.versions")
+    assert f"v={v['format_version']}.{v['model_version']}" in page.url
+    other = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        p2 = other.new_page()
+        p2.set_default_timeout(60_000)
+        # a link made under another model version still opens, and says what may differ
+        p2.goto(base_url + "/?v=1.999&preset=paper&kind=angle_step&target=70&t_end=1")
+        p2.wait_for_function("S.runCount >= 1 && !S.busy")
+        p2.wait_for_function("document.querySelector('#message').textContent.includes('version 999')")
+        assert f"runs version {v['model_version']}" in p2.locator("#message").inner_text()
+    finally:
+        other.close()
+
+
 def test_studies_one_click(page):
     page.click("button[data-tab='tab-studies']")
     for study, title in [
@@ -392,11 +421,21 @@ def test_studies_one_click(page):
         )
         assert "Study done" in page.inner_text("#message"), page.inner_text("#message")
         assert title in page.inner_text("#study-title")
-        assert page.evaluate("studyPlot.series.length") >= 2
-    assert page.evaluate("studyPlot.series.length") == 6  # five cases of d1 and the x axis
+        assert page.evaluate("S.studyPlot.series.length") >= 2
+    assert page.evaluate("S.studyPlot.series.length") == 6  # five cases of d1 and the x axis
     assert "settling time" in page.inner_text("#study-caption")
     _shot(page, "7-study")
     page.click("button[data-tab='tab-params']")
+
+
+def test_scene_channel_carries_no_series(page):
+    """Every message the page sent its scene is a run's reference or the time: small, no series."""
+    sent = page.evaluate("window.__sceneSent")
+    kinds = {json.loads(m)["type"] for m in sent}
+    assert "show" in kinds and "time" in kinds, kinds
+    assert kinds <= {"show", "time"}, kinds
+    assert max(len(m) for m in sent) < 200, max(sent, key=len)
+    assert not any("series" in json.loads(m) for m in sent)
 
 
 def test_page_stayed_offline(page):
