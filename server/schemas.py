@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchema, create_model
 
 from model import Scenario, ServoParams
+from model.metrics import REASONS
 from model.params import PRESETS, field_meta
 
 _CACHE: dict[type[BaseModel], type[BaseModel]] = {}
@@ -87,11 +88,13 @@ if TYPE_CHECKING:  # the generated models, as a type checker can see them
     ScenarioIn = BaseModel
     ControllerIn = BaseModel
     PresetName = str
+    Reason = str
 else:
     ParamsIn = input_model(ServoParams, "ParamsIn")
     ScenarioIn = input_model(Scenario, "ScenarioIn")
     ControllerIn = input_model(Scenario.model_fields["controller"].annotation)
     PresetName = Literal[tuple(PRESETS)]
+    Reason = Literal[tuple(REASONS)]
 
 
 class Output(BaseModel):
@@ -306,6 +309,28 @@ class ParamsOut(BaseModel):
     )
 
 
+class StepMetricsOut(BaseModel):
+    """One series' step metrics (MATLAB stepinfo's convention), and whether it settled."""
+
+    initial_value: float
+    final_value: float
+    rise_time: float | None
+    settling_time_2pct: float | None = Field(description="Null when the series did not settle.")
+    settling_time_5pct: float | None = Field(description="Null when the series did not settle.")
+    t63: float | None
+    overshoot_pct: float | None
+    undershoot_pct: float | None
+    peak: float
+    peak_time: float
+    settled: bool
+    reason: Reason | None = Field(
+        description="Why the series did not settle (model.metrics.REASONS), null when it did."
+    )
+    detail: dict[str, float | None] | None = Field(
+        description="limit_cycle: min, max, amplitude, period; still_moving and saturated: rate."
+    )
+
+
 class SimulateOut(BaseModel):
     format_version: int = Field(description="Version of the export layout (see docs/api.md).")
     model_version: int = Field(description="Version of what the model computes (model.MODEL_VERSION).")
@@ -314,7 +339,7 @@ class SimulateOut(BaseModel):
     units: dict[str, str]
     display_units: dict[str, str]
     series: dict[str, list[float | None]]
-    metrics: dict[str, dict[str, float | None]]
+    metrics: dict[str, StepMetricsOut]
     events: list[dict[str, Any]]
     stats: dict[str, Any] = Field(default_factory=dict)
     run: str | None = Field(

@@ -114,12 +114,23 @@ def mat_bytes(series: dict[str, Any], metrics: dict[str, Any] | None = None) -> 
     data: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in series.items()}
     data.update(versions())
     if metrics:
-        data["metrics"] = {
-            s: {k: (np.nan if v is None else v) for k, v in m.items()} for s, m in metrics.items()
-        }
+        data["metrics"] = {s: _mat_struct(m) for s, m in metrics.items()}
     buf = io.BytesIO()
     savemat(buf, data, do_compression=True)  # type: ignore[arg-type]  # scipy writes file objects too
     return buf.getvalue()
+
+
+def _mat_struct(m: dict[str, Any]) -> dict[str, Any]:
+    """A metrics dict as MATLAB takes it: null as NaN, an absent reason as '', detail nested."""
+    out: dict[str, Any] = {}
+    for k, v in m.items():
+        if isinstance(v, dict):
+            out[k] = _mat_struct(v)
+        elif v is None:
+            out[k] = "" if k == "reason" else ({} if k == "detail" else np.nan)
+        else:
+            out[k] = v
+    return out
 
 
 def result_payload(result: Any, series: list[str] | None = None) -> dict[str, Any]:

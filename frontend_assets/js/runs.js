@@ -38,7 +38,8 @@ export async function runNow({ play = true } = {}) {
     history.replaceState(null, "", `?${shareQuery().toString()}`);
     drawPlots(); renderTable(); sendRun();
     const m = res.metrics?.p2;
-    say(`Done: ${S.runLabel}. p2 settles (2 %) in ${m && m.settling_time_2pct != null ? `${m.settling_time_2pct.toFixed(3)} s` : "no time (not settled)"}.`, "ok");
+    const p2Text = m && m.settled !== false ? `p2 settles (2 %) in ${settleText(m, "p2", res.params)}` : `p2 ${settleText(m, "p2", res.params)}`;
+    say(`Done: ${S.runLabel}. ${p2Text}.`, "ok");
     if (play) setPlaying(true); else setTime(0);
     return res;
   } catch (e) {
@@ -74,14 +75,36 @@ export function keepRun() {
 
 export function clearCompare() { S.kept = []; if (S.run) S.runColor = COLORS[0]; drawPlots(); renderTable(); }
 
+const REASON_TEXT = {
+  limit_cycle: "limit cycle",
+  still_moving: "still moving at the end",
+  saturated: "current saturated",
+  on_stop: "ends on a stop",
+};
+
+/** "0.631 s", or "does not settle: limit cycle 40-90 deg" from the model's settled and reason. */
+export function settleText(m, key, params) {
+  if (!m) return "—";
+  if (m.settled !== false) return m.settling_time_2pct == null ? "—" : `${m.settling_time_2pct.toFixed(3)} s`;
+  let why = REASON_TEXT[m.reason] || m.reason;
+  if (m.reason === "limit_cycle" && m.detail) {
+    const conv = seriesConv(key, params);
+    const lo = seriesValue(m.detail.min, conv), hi = seriesValue(m.detail.max, conv);
+    why += ` ${lo.toFixed(0)}-${hi.toFixed(0)} ${seriesUnit(key)}`;
+  }
+  return `does not settle: ${why}`;
+}
+
 export function renderTable() {
   const rows = [...S.kept.map((k) => ({ res: k.res, label: k.label, color: k.color })), ...(S.run && !S.kept.some((k) => k.res === S.run) ? [{ res: S.run, label: S.runLabel, color: S.runColor }] : [])];
   const s = (v, f = 3) => (v == null || !Number.isFinite(v) ? "—" : v.toFixed(f));
+  // stepinfo's values of a series that did not settle stay, flagged: they hide a limit cycle
+  const flag = (m, text) => (m && m.settled === false ? `<span class="unsettled" title="not settled: ${escapeHtml(settleText(m, "theta"))}">${text} *</span>` : text);
   $("#metrics tbody").innerHTML = rows.map((r) => {
-    const m = r.res.metrics || {}, p = m.p2 || {}, th = m.theta || {};
+    const m = r.res.metrics || {}, p = m.p2 || {}, th = m.theta || {}, prm = r.res.params;
     return `<tr><td><span class="swatch" style="background:${r.color}"></span></td><td>${escapeHtml(r.label)}</td>` +
-      `<td>${s(p.settling_time_2pct)} s</td><td>${s(p.t63)} s</td><td>${s(seriesValue(th.final_value, seriesConv("theta")), 1)} ${seriesUnit("theta")}</td>` +
-      `<td>${s(th.settling_time_2pct)} s</td><td>${s(th.overshoot_pct, 1)} %</td></tr>`;
+      `<td>${escapeHtml(settleText(p, "p2", prm))}</td><td>${flag(p, `${s(p.t63)} s`)}</td><td>${s(seriesValue(th.final_value, seriesConv("theta")), 1)} ${seriesUnit("theta")}</td>` +
+      `<td>${escapeHtml(settleText(th, "theta", prm))}</td><td>${flag(th, `${s(th.overshoot_pct, 1)} %`)}</td></tr>`;
   }).join("");
 }
 
