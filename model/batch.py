@@ -78,6 +78,21 @@ def pool_map(
         return list(pool.map(fn, items, chunksize=chunksize or batch_size(len(items), workers)))
 
 
+EXTEND_UP_TO = 60.0  # s: a study extends a run still moving up to this (the server's default limit)
+
+
+def simulate_until_settled(params: ServoParams, sc: Scenario, extend_to: float = EXTEND_UP_TO) -> Any:
+    """:func:`simulate`, and again with t_end doubled while a metric series is ``still_moving``
+    (model.metrics) and the doubled t_end stays within ``extend_to``: a study reports a case's
+    settling time once the run has settled, or that it did not. The result's ``scenario.t_end``
+    says how long it ran."""
+    r = simulate(params, sc)
+    while any(m.reason == "still_moving" for m in r.metrics.values()) and 2 * sc.t_end <= extend_to:
+        sc = sc.model_copy(update={"t_end": 2 * sc.t_end})
+        r = simulate(params, sc)
+    return r
+
+
 def run_cases(
     base: Mapping[str, Any] | ServoParams,
     cases: Sequence[Mapping[str, Any]],
@@ -88,7 +103,8 @@ def run_cases(
     """One row per case, as :func:`model.sweeps.run_case` gives (never raises for a bad case).
 
     ``base`` and ``scenario`` are validated once (plain dicts pickle to any worker); an invalid
-    base or scenario raises.
+    base or scenario raises. A run still moving at its end is extended
+    (:func:`simulate_until_settled`); ``t_end`` in the row is how long it ran.
     """
     base_p = base if isinstance(base, ServoParams) else ServoParams(**base)
     sc = scenario if isinstance(scenario, Scenario) else Scenario(**scenario)
@@ -98,8 +114,8 @@ def run_cases(
         try:
             params = apply_case(base_p, case, hold)
             row.update({"d2": params.d2, "n": params.n} if "n" in hold else {})
-            r = simulate(params, sc)
-            row.update(ok=True, error=None, **flat_metrics(r))
+            r = simulate_until_settled(params, sc)
+            row.update(ok=True, error=None, t_end=r.scenario.t_end, **flat_metrics(r))
             if with_series:
                 row["series"] = {"t": r.t.tolist(), **{k: v.tolist() for k, v in r.series.items()}}
         except (ModelError, ValueError) as exc:

@@ -66,11 +66,12 @@ from .hybrid import (
 )
 from .inputs import SCENARIO_INPUTS, Change, Schedule, schedule
 from .linkage import check_assembly, dy_dtheta, y_of_theta
-from .metrics import step_metrics
+from .metrics import StepMetrics, judge, step_metrics
 from .params import ServoParams, error_line
 from .results import METRIC_SERIES, SimResult, with_derived
 from .scenario import COMPILED_METHOD, Profile, Scenario, SolverMethod
 from .torque_motor import armature_rate, current_for_gap, gap
+from .types import FloatArray
 
 STATES = ("p2", "y", "v", "xi", "i")
 _N_TABLE = 2001
@@ -874,7 +875,7 @@ class Simulation:
         X = np.concatenate(self._x, axis=1)
         series = with_derived((series_compiled if self._compiled else series_of)(t, X, self.ctx), self.params)
         _check_finite(series)
-        metrics = {k: step_metrics(t, series[k], t_step=self.scenario.t_step) for k in METRIC_SERIES}
+        metrics = run_metrics(t, series, self.ctx)
         return SimResult(
             t=t,
             series=series,
@@ -884,6 +885,29 @@ class Simulation:
             events=self.events,
             stats=self.stats,
         )
+
+
+def run_metrics(t: FloatArray, series: dict[str, FloatArray], ctx: Context) -> dict[str, StepMetrics]:
+    """The step metrics of p2, y and theta, judged with what the run knows (model.metrics.judge):
+    the current ``saturated`` at 0 or i_max over the last 10 % of the run, and, for the kinds with
+    a target inside the travel, the plate ending ``on_stop`` (for y and theta; p2 settles on its
+    own)."""
+    sc, p = ctx.sc, ctx.p
+    last = t >= t[-1] - 0.1 * (t[-1] - t[0])
+    i = series["current"][last]
+    tol = 1e-9 * p.i_max
+    saturated = bool(np.all(i <= tol) or np.all(i >= p.i_max - tol))
+    y_end = float(series["y"][-1])
+    on_stop = (
+        sc.law.has_target
+        and 0.0 < sc.target < p.theta_max
+        and (y_end <= 1e-12 or y_end >= ctx.stroke * (1.0 - 1e-9))
+    )
+    out = {}
+    for k in METRIC_SERIES:
+        m = step_metrics(t, series[k], t_step=sc.t_step)
+        out[k] = judge(m, saturated=saturated, on_stop=on_stop and k != "p2")
+    return out
 
 
 def iter_simulation(

@@ -93,6 +93,8 @@ def series_csv(series: dict[str, Any], units: dict[str, str]) -> str:
 def column_unit(name: str) -> str | None:
     """The SI unit of a study column: a parameter's (``d1`` -> m), a metric's (``p2.final_value``
     -> Pa, ``theta.settling_time_2pct`` -> s, ``y.overshoot_pct`` -> %), None for the others."""
+    if name == "t_end":
+        return "s"
     if "." in name:
         series, metric = name.split(".", 1)
         if metric.endswith("_pct"):

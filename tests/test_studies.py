@@ -109,3 +109,19 @@ def test_bad_case_raises_the_field_named_validation_error(case):
     assert e.value.errors()[0]["loc"] == (next(iter(case)),)
     with pytest.raises(ValidationError, match="d2"):
         apply_case(P, {"d1": 4e-3}, hold=["n"])  # n held: d2 = 44.8 mm, past its range
+
+
+def test_a_case_still_moving_is_extended_until_it_settles():
+    """d1 = 0.5 mm with n held is still creeping at 3 s (the plate still moving): the study runs
+    it again at 6 s, where it settles, and the row says how long it ran."""
+    from model.batch import run_cases
+
+    (slow, quick) = run_cases(
+        ServoParams(),
+        [{"d1": 0.5e-3}, {"d1": 1e-3}],
+        Scenario(kind="feedforward_step", t_end=3.0),
+        hold=("n",),
+    )
+    assert slow["t_end"] == 6.0 and slow["theta.settled"] and slow["p2.settled"]
+    assert slow["p2.settling_time_2pct"] == pytest.approx(2.524, abs=0.005)
+    assert quick["t_end"] == 3.0 and quick["p2.settling_time_2pct"] == pytest.approx(0.632, abs=0.005)

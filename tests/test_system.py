@@ -183,3 +183,24 @@ def test_a_derived_series_needs_no_twin(monkeypatch):
         r = simulate(ServoParams(), Scenario(kind="angle_step", t_end=0.3, solver={"method": method}))
         np.testing.assert_array_equal(r["Qnet"], r["Q1"] - r["Q2"])
         assert r.to_dict(["Qnet"])["units"]["Qnet"] == "kg/s"
+
+
+def test_the_runs_that_never_settled_say_so():
+    """The audit's two cases: a limit cycle at V = 125 mL under the closed loop, and d1 = 0.5 mm
+    (n held) still creeping at 3 s. Neither reports a settling time; each names its reason."""
+    from model.sweeps import apply_case
+
+    r = simulate(ServoParams.with_values(ServoParams(), V="125 mL"), Scenario(kind="angle_step", t_end=5.0))
+    m = r.metrics["theta"]
+    assert not m.settled and m.reason == "limit_cycle" and m.settling_time_2pct is None
+    assert math.degrees(m.detail["min"]) < 45 and math.degrees(m.detail["max"]) == pytest.approx(90, abs=0.1)
+    assert m.detail["period"] > 0
+    slow = apply_case(ServoParams(), {"d1": 0.5e-3}, ["n"])
+    r = simulate(slow, Scenario(kind="feedforward_step", t_end=3.0))
+    m = r.metrics["theta"]
+    assert not m.settled and m.reason == "still_moving" and m.detail["rate"] > 0
+    assert m.settling_time_2pct is None and m.t63 is not None  # stepinfo's values stay
+    base = simulate(ServoParams(), Scenario(kind="feedforward_step", t_end=3.0))
+    assert base.metrics["p2"].settled and base.metrics["p2"].settling_time_2pct == pytest.approx(
+        0.632, abs=0.002
+    )
