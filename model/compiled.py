@@ -195,6 +195,7 @@ I_R = _T.field("R")
 I_D1 = _T.field("d1")
 I_D2 = _T.field("d2")
 I_LC0 = _T.field("lc0")
+I_BORE = _T.field("nozzle_area", _flag("bore_limited"))
 I_TMA = _T.field("tm_a0")
 I_TMB = _T.field("tm_b0")
 I_TMC = _T.field("tm_c0")
@@ -328,9 +329,19 @@ def q_in(p2, P, b=-1.0):
 
 
 @jit(inline="always")
+def area_curtain(x1, P):
+    """Twin of :func:`model.flow.area_curtain`: the curtain, or curtain and bore in series."""
+    ac = math.pi * P[I_D2] * max(x1, 0.0)
+    if P[I_BORE] < 0.5:
+        return ac
+    ab = math.pi * P[I_D2] ** 2 / 4.0
+    return ac * ab / math.sqrt(ac * ac + ab * ab)
+
+
+@jit(inline="always")
 def q_out(p2, x1, P, b=-1.0):
     """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`); ``b`` as in q_in."""
-    area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
+    area = area_curtain(x1, P)
     return orifice_flow(
         area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
     )  # fmt: skip

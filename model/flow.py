@@ -5,8 +5,12 @@ The paper writes the subsonic form only. Here the flow function is evaluated at
 ``max(p_down/p_up, critical ratio)``, which *is* the choked formula below the critical ratio, so the
 two regimes join continuously by construction; the flow runs from the higher to the lower
 pressure, either way. Within 0.1 % of equal pressures the flow function is continued linearly to
-zero (a laminar end), so that dQ/dp stays finite at p2 = p0, as a stiff solver needs. The curtain
-area ``pi d2 x1`` is capped at the nozzle bore ``pi d2^2 / 4``.
+zero (a laminar end), so that dQ/dp stays finite at p2 = p0, as a stiff solver needs.
+
+The nozzle's vent (``ServoParams.nozzle_area``): ``curtain`` is Eq. 3 as printed, the curtain area
+``pi d2 x1`` uncapped (the ``paper`` preset); ``bore_limited`` (the ``physical`` preset) puts the
+curtain and the nozzle's bore ``pi d2^2 / 4`` in series, ``1/A^2 = 1/Ac^2 + 1/Ab^2``
+(:func:`area_curtain`).
 """
 
 from __future__ import annotations
@@ -73,9 +77,52 @@ def area_orifice(p: ServoParams) -> float:
     return float(np.pi * p.d1**2 / 4.0)
 
 
+def area_bore(p: ServoParams) -> float:
+    """The nozzle's bore ``pi d2^2/4`` (m^2), the largest vent of the ``bore_limited`` law."""
+    return float(np.pi * p.d2**2 / 4.0)
+
+
 def area_curtain(x1: Real, p: ServoParams) -> Real:
-    """Nozzle-baffle curtain area ``pi d2 x1``, capped at the bore ``pi d2^2/4`` (m^2)."""
-    return np.pi * p.d2 * np.clip(np.asarray(x1, dtype=float), 0.0, p.d2 / 4.0)
+    r"""The nozzle's vent area (m^2) at gap x1, by ``p.nozzle_area``.
+
+    ``curtain`` (Eq. 3 as printed, the paper preset): :math:`A = A_c = \pi d_2 x_1`, uncapped,
+    so a gap above d2/4 describes a vent larger than the nozzle itself.
+
+    ``bore_limited`` (extension, the physical preset): the curtain and the bore
+    :math:`A_b = \pi d_2^2/4` as two restrictions in series,
+
+    .. math:: \frac{1}{A^2} = \frac{1}{A_c^2} + \frac{1}{A_b^2},
+        \qquad A = \frac{A_c A_b}{\sqrt{A_c^2 + A_b^2}}
+
+    (two orifices in series with one flow coefficient, incompressibly: the pressure drops add,
+    each ``~ Q^2/A^2``). It is smooth, and joins the curtain at small gaps
+    (``A/Ac = 1 - (Ac/Ab)^2/2 + ...``: within 0.5 % for x1 < d2/40) and the bore at large
+    ones (``A/Ab = 1 - (Ab/Ac)^2/2 + ...``: within 0.5 % for x1 > 2.5 d2). A hard ``min()`` has a
+    kink at x1 = d2/4 (dQ2/dx1 jumps to zero), which a stiff solver's Newton iteration and the
+    linearisation (Eq. 8's gain) both feel; the series law has none, and it is a physical
+    reading (the flow meets the bore, then the curtain), not a fitted blend. It lies below the
+    min() everywhere, most at x1 = d2/4 (by a factor 1/sqrt(2)).
+    """
+    ac = np.pi * p.d2 * np.maximum(np.asarray(x1, dtype=float), 0.0)
+    if p.nozzle_area == "curtain":
+        return ac
+    ab = area_bore(p)
+    return ac * ab / np.sqrt(ac * ac + ab * ab)
+
+
+def gap_for_area(area: Real, p: ServoParams) -> Real:
+    """The inverse of :func:`area_curtain`: the gap x1 (m) whose vent area is ``area``.
+
+    ``curtain``: ``area / (pi d2)``. ``bore_limited``: ``Ac = A Ab / sqrt(Ab^2 - A^2)``, closed
+    form; NaN where the area reaches the bore (no gap vents that much).
+    """
+    a = np.asarray(area, dtype=float)
+    if p.nozzle_area == "curtain":
+        return a / (np.pi * p.d2)
+    ab = area_bore(p)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ac = np.where(a < ab, a * ab / np.sqrt(np.maximum(ab * ab - a * a, 0.0)), np.nan)
+    return ac / (np.pi * p.d2)
 
 
 def q_in(p2: Real, p: ServoParams) -> Real:
@@ -85,7 +132,12 @@ def q_in(p2: Real, p: ServoParams) -> Real:
 
 def q_out(p2: Real, x1: Real, p: ServoParams) -> Real:
     """Q2 (kg/s): chamber through the nozzle-baffle curtain (gap x1) to ambient p0, Eq. 3."""
-    return orifice_flow(area_curtain(x1, p), p.C1, p2, p.T2, p.p0, p.T2, p.k, p.R)
+    return vent_flow(area_curtain(x1, p), p2, p)
+
+
+def vent_flow(area: Real, p2: Real, p: ServoParams) -> Real:
+    """Q2 (kg/s) through a vent of the given area from the chamber to ambient p0."""
+    return orifice_flow(area, p.C1, p2, p.T2, p.p0, p.T2, p.k, p.R)
 
 
 def static_pressure(x1: Real, p: ServoParams, *, iterations: int = 80) -> Real:
@@ -109,14 +161,18 @@ def static_pressure(x1: Real, p: ServoParams, *, iterations: int = 80) -> Real:
 def gap_for_pressure(p2: Real, p: ServoParams) -> Real:
     """Inverse of :func:`static_pressure`: the gap x1 (m) whose static pressure is p2.
 
-    Q2 is proportional to the capped curtain area, so ``x1 = Q1(p2) / (dQ2/dx1)``. NaN where p2
-    lies outside the valve's range (below the fully open nozzle's pressure, or above p1).
+    Q2 is proportional to the vent area, so the area needed is ``Q1(p2)`` over Q2 per unit area,
+    and the gap follows from :func:`gap_for_area` (closed form under either nozzle law). NaN
+    where p2 lies outside the valve's range (at or below p0, at or above p1, or, bore-limited,
+    below the pressure of the fully open bore).
     """
     p2 = np.asarray(p2, dtype=float)
-    unit = q_out(p2, 1e-6, p) / 1e-6  # Q2 per metre of gap, below the cap
+    unit = vent_flow(np.pi * p.d2 * 1e-6, p2, p) / 1e-6  # Q2 per metre of the uncapped curtain
     with np.errstate(divide="ignore", invalid="ignore"):
-        x1 = q_in(p2, p) / unit
-    ok = (p2 > p.p0) & (p2 < p.p1) & (x1 <= p.d2 / 4.0)
+        x1 = q_in(p2, p) / unit  # the gap of the curtain law
+        if p.nozzle_area != "curtain":
+            x1 = gap_for_area(np.pi * p.d2 * x1, p)
+    ok = (p2 > p.p0) & (p2 < p.p1) & np.isfinite(x1)
     x1 = np.where(ok, x1, np.nan)
     return x1 if x1.ndim else float(x1)
 

@@ -11,12 +11,14 @@ pressure) live here and nowhere else.
 The presets:
 
 ``paper``
-    the paper's isothermal fixed-volume chamber, static torque motor, smooth Coulomb friction,
-    calibrated as ``docs/model.md`` explains so that the baseline response time is 0.632 s.
+    the paper's equations as printed: Eq. 3's uncapped curtain area, the isothermal
+    fixed-volume chamber, static torque motor, smooth Coulomb friction, the load F(theta) at
+    every instant; calibrated as ``docs/model.md`` explains so that the baseline response time
+    is 0.632 s.
 ``physical``
-    the extensions on: a chamber whose volume grows with the stroke, filled adiabatically
-    (polytropic exponent k, gas temperature held at T2), Stribeck friction and a first-order lag
-    of the torque-motor armature.
+    the extensions on: the nozzle's vent limited by its bore, a chamber whose volume grows with
+    the stroke, filled adiabatically (polytropic exponent k, gas temperature held at T2),
+    Stribeck friction and a first-order lag of the torque-motor armature.
 """
 
 from __future__ import annotations
@@ -263,6 +265,13 @@ class ServoParams(_Physical):
         1e-3,
         "Baffle-nozzle gap reference at zero current, Table 1 (the gap is lc0 - xc).",
         group="Restrictions",
+    )
+    nozzle_area: Literal["curtain", "bore_limited"] = Field(
+        "curtain",
+        description="'curtain': Eq. 3 as printed, the curtain area pi*d2*x1, uncapped (the paper's "
+        "fixed-n studies rely on it). 'bore_limited': extension, the vent cannot exceed the nozzle's "
+        "bore pi*d2^2/4: curtain and bore in series, 1/A^2 = 1/Ac^2 + 1/Ab^2 (smooth).",
+        json_schema_extra={"group": "Restrictions"},
     )
     # --- torque motor (Eq. 1, xc = a0 i^2 + b0 i + c0 written in SI) ---------------------------
     tm_a0: float = _q(
@@ -534,6 +543,7 @@ class ServoParams(_Physical):
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "physical": {
+        "nozzle_area": "bore_limited",
         "chamber": "polytropic",
         "friction": "stribeck",
         "tau_tm": 0.005,
@@ -541,10 +551,11 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 PRESET_DESCRIPTIONS: dict[str, str] = {
-    "paper": "The paper's model (isothermal fixed 50 mL chamber, static torque motor, smooth "
-    "Coulomb friction), calibrated to its 0.632 s baseline.",
-    "physical": "Extensions on: chamber volume grows with the stroke (polytropic, exponent 1.4, "
-    "temperature held), Stribeck friction (12 N breakaway), 5 ms armature lag.",
+    "paper": "The paper's model (Eq. 3's uncapped curtain area, isothermal fixed 50 mL chamber, "
+    "static torque motor, smooth Coulomb friction), calibrated to its 0.632 s baseline.",
+    "physical": "Extensions on: nozzle vent limited by its bore, chamber volume grows with the "
+    "stroke (polytropic, exponent 1.4, temperature held), Stribeck friction (12 N breakaway), "
+    "5 ms armature lag.",
 }
 
 

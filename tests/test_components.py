@@ -94,10 +94,38 @@ def test_finite_at_equal_pressures_and_zero_gap():
         assert np.isfinite(f)
 
 
-def test_curtain_area_capped_at_bore():
-    small = ServoParams(d2="0.175 mm")
-    assert area_curtain(0.09e-3, small) == pytest.approx(math.pi * small.d2**2 / 4)
-    assert area_curtain(0.01e-3, P) == pytest.approx(math.pi * P.d2 * 0.01e-3)
+def test_curtain_law_is_eq3_uncapped():
+    small = ServoParams(d2="0.175 mm")  # the paper's d1 = 0.25 mm case, n held: gap > d2/4
+    assert small.nozzle_area == "curtain"
+    assert area_curtain(0.09e-3, small) == pytest.approx(math.pi * small.d2 * 0.09e-3, rel=1e-15)
+    assert area_curtain(0.01e-3, P) == pytest.approx(math.pi * P.d2 * 0.01e-3, rel=1e-15)
+    assert area_curtain(-1e-6, P) == 0.0
+
+
+@pytest.mark.parametrize("d2", ["0.175 mm", "2.8 mm", "8 mm"])
+def test_series_law_joins_curtain_at_small_gaps_and_bore_at_large(d2):
+    q = ServoParams(d2=d2, nozzle_area="bore_limited")
+    ab = math.pi * q.d2**2 / 4
+    for x1 in np.geomspace(1e-4, 1e-2, 9) * q.d2 / 4:  # x1 < d2/40: within 0.5 % of the curtain
+        ac = math.pi * q.d2 * x1
+        assert float(area_curtain(x1, q)) == pytest.approx(ac, rel=5e-3)
+    for x1 in np.geomspace(2.5, 100, 9) * q.d2:  # x1 > 2.5 d2: within 0.5 % of the bore
+        assert float(area_curtain(x1, q)) == pytest.approx(ab, rel=5e-3)
+    x1 = np.linspace(0, 3 * q.d2, 301)
+    a = np.asarray(area_curtain(x1, q))
+    assert np.all(np.diff(a) > 0) and np.all(a <= np.minimum(math.pi * q.d2 * x1, ab) + 1e-30)
+    assert area_curtain(q.d2 / 4, q) == pytest.approx(ab / math.sqrt(2), rel=1e-12)
+    assert area_curtain(0.0, q) == 0.0
+
+
+def test_gap_for_pressure_inverts_either_law():
+    for q in (ServoParams(d2="0.5 mm"), ServoParams(d2="0.5 mm", nozzle_area="bore_limited")):
+        x1 = np.linspace(2e-6, 0.2e-3, 60)
+        p2 = static_pressure(x1, q)
+        assert gap_for_pressure(p2, q) == pytest.approx(x1, rel=1e-6)
+    q = ServoParams(d2="0.5 mm", nozzle_area="bore_limited")
+    p_open = static_pressure(1.0, q)  # the bore fully open: no gap gives a lower p2
+    assert math.isnan(gap_for_pressure(p_open - 100.0, q))
 
 
 # --- static flapper valve ------------------------------------------------------------------------------

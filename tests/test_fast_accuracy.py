@@ -10,7 +10,7 @@ from model import Scenario, ServoParams, simulate
 from model import compiled as C
 from model.actuator import acceleration, drive_force, friction_force, spring_force
 from model.aero import load_force
-from model.flow import critical_ratio, flow_function, orifice_flow, q_in, q_out, static_pressure
+from model.flow import area_curtain, critical_ratio, flow_function, orifice_flow, q_in, q_out, static_pressure
 from model.linkage import dy_dtheta
 from model.system import command, make_context, rhs
 from model.torque_motor import gap
@@ -286,3 +286,14 @@ def test_guard_and_initial_mode_twins(p):
             want = guard(ev, x, ctx)
             assert C.guard(ev, x, P, ctx.theta_grid, ctx.y_grid) == pytest.approx(want, rel=1e-12, abs=1e-12)
         assert C.initial_mode(x, P, ctx.theta_grid, ctx.y_grid) == initial_mode(x, ctx)
+
+
+@pytest.mark.parametrize("law", ["curtain", "bore_limited"])
+def test_area_curtain_twin(law):
+    p = ServoParams(d2="0.5 mm", nozzle_area=law)
+    P = C.pack_params(p)
+    for x1 in np.concatenate([[-1e-6, 0.0], np.geomspace(1e-8, 1e-2, 40)]):
+        assert C.area_curtain(x1, P) == pytest.approx(float(area_curtain(x1, p)), rel=REL, abs=1e-30)
+        for p2 in (1.1e5, 1.6e5):
+            assert C.q_out(p2, x1, P) == pytest.approx(float(q_out(p2, x1, p)), rel=REL, abs=1e-20)
+    assert C.static_pressure(2e-4, P) == pytest.approx(float(static_pressure(2e-4, p)), rel=1e-12)
