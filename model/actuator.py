@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .aero import load_force
+from .aero import load_force, piston_load
 from .linkage import y_of_theta
 from .types import Real
 
@@ -22,9 +22,13 @@ if TYPE_CHECKING:
     from .params import ServoParams
 
 
-def drive_force(p2: Real, y: Real, theta: Real, p: ServoParams) -> Real:
-    """Net force (N) on the piston without damping and friction: pressure - spring - load."""
-    return (p2 * p.A1 - p.p0 * p.A01) - spring_force(y, p) - load_force(theta, p)
+def drive_force(p2: Real, y: Real, theta: Real, p: ServoParams, target: float | None = None) -> Real:
+    """Net force (N) on the piston without damping and friction: pressure - spring - load.
+
+    The load is :func:`model.aero.piston_load`: F(theta), or F(target) held under
+    ``load_model = "held_at_target"`` (``target`` the scenario's, rad).
+    """
+    return (p2 * p.A1 - p.p0 * p.A01) - spring_force(y, p) - piston_load(theta, p, target)
 
 
 def spring_force(y: Real, p: ServoParams) -> Real:
@@ -51,13 +55,18 @@ def static_friction(p: ServoParams) -> float:
     return float(p.Fs if p.friction == "stribeck" else p.Fc)
 
 
-def acceleration(p2: Real, y: Real, v: Real, theta: Real, p: ServoParams) -> Real:
-    """Piston acceleration (m/s^2) off the stops, Eq. 9 solved for y''."""
-    return (drive_force(p2, y, theta, p) - p.By * v - friction_force(v, p)) / p.my
+def acceleration(
+    p2: Real, y: Real, v: Real, theta: Real, p: ServoParams, target: float | None = None
+) -> Real:
+    """Piston acceleration (m/s^2) off the stops, Eq. 9 solved for y'' (load as in :func:`drive_force`)."""
+    return (drive_force(p2, y, theta, p, target) - p.By * v - friction_force(v, p)) / p.my
 
 
 def holding_pressure(theta: Real, p: ServoParams) -> Real:
     """Chamber pressure p2 (Pa abs) that statically holds opening theta, no friction (Eq. 9 at rest).
+
+    Always with F(theta) (a static curve), whatever ``load_model``: at the target the held load
+    equals it, so the feed-forward current of the target is the same under both.
 
     ``p2 = (p0 A01 + ky (y + y0) + F(theta)) / A1``. It peaks (about 64 kPa gauge near 67 deg
     with the paper preset) and falls beyond: past the peak the plate is statically unstable at

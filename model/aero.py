@@ -4,6 +4,10 @@ The paper measured the torque M on the plate shaft, carried it to the piston thr
 (virtual work: ``F dy = M dtheta``) and fitted the piston force as a sum of three sines of the
 opening in degrees. The fit is meaningful over the measured range only: F(0) = -8.0 N is an
 extrapolation.
+
+In the dynamics the load is :func:`piston_load`: F(theta) at every instant (``load_model =
+"angle_dependent"``), or F(theta_target) held through the run (``"held_at_target"``, the paper's
+"compensated in advance" reading of its dynamic study). Static curves always use F(theta).
 """
 
 from __future__ import annotations
@@ -31,6 +35,19 @@ def load_force(theta: Real, p: ServoParams) -> Real:
     td = np.asarray(theta, dtype=float) * RAD2DEG
     f = p.a1 * np.sin(p.b1 * td + p.c1) + p.a2 * np.sin(p.b2 * td + p.c2) + p.a3 * np.sin(p.b3 * td + p.c3)
     return p.load_scale * f
+
+
+def piston_load(theta: Real, p: ServoParams, target: float | None = None) -> Real:
+    """The load force (N) the piston feels in the dynamics, by ``p.load_model``.
+
+    ``angle_dependent``: :func:`load_force` of the present opening theta. ``held_at_target``:
+    ``load_force(target)`` whatever theta, the load "compensated in advance" at the target's value
+    (``target`` is the scenario's target field, rad; every scenario has one, also the kinds that
+    do not steer to it). Without a target it falls back to F(theta).
+    """
+    if p.load_model == "held_at_target" and target is not None:
+        return np.asarray(load_force(target, p)) + np.zeros_like(np.asarray(theta, dtype=float))
+    return load_force(theta, p)
 
 
 def load_torque(theta: Real, p: ServoParams) -> Real:

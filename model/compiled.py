@@ -229,6 +229,7 @@ I_LA3 = _T.field("a3")
 I_LB3 = _T.field("b3")
 I_LC3 = _T.field("c3")
 I_LSCALE = _T.field("load_scale")
+I_HELD = _T.field("load_model", _flag("held_at_target"))
 # derived from the fields (derive_into)
 I_TSUP = _T.derived("T_supply")  # ServoParams.T_supply
 I_RC = _T.derived("critical_ratio")  # of k
@@ -237,6 +238,7 @@ I_KINV = _T.derived("1/k")
 I_P1K = _T.derived("p1^(1/k)")
 I_P0K = _T.derived("p0^(1/k)")
 I_FSTATIC = _T.derived("static_friction")  # model.actuator.static_friction
+I_FTARGET = _T.derived("load_at_target")  # load_force(target): the held load (piston_load)
 # the scenario and its context
 I_LAW = _T.run("law", lambda ctx: float(ctx.sc.law.number))  # model.kinds.LAWS
 I_CLOSED = _T.run("law.closed_loop", lambda ctx: float(ctx.sc.law.closed_loop))
@@ -380,6 +382,14 @@ def load_force(theta, P):
 
 
 @jit(inline="always")
+def piston_load(theta, P):
+    """Twin of :func:`model.aero.piston_load` (the target's force is P[I_FTARGET], derive_into)."""
+    if P[I_HELD] > 0.5:
+        return P[I_FTARGET]
+    return load_force(theta, P)
+
+
+@jit(inline="always")
 def dy_dtheta(theta, P):
     """Twin of :func:`model.linkage.dy_dtheta`."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
@@ -398,7 +408,7 @@ def spring_force(y, P):
 @jit(inline="always")
 def drive_force(p2, y, theta, P):
     """Twin of :func:`model.actuator.drive_force`."""
-    return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - load_force(theta, P)
+    return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - piston_load(theta, P)
 
 
 @jit(inline="always")
@@ -535,7 +545,7 @@ def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, o
         i_cmd, sp, _ = command_at(t[k], x, theta, P, th_grid, iff_grid, times, values)
         i_coil = x[4] if tau > 0 else i_cmd
         x1 = gap(i_coil, P)
-        f = load_force(theta, P)
+        f = piston_load(theta, P)
         b = root_k(x[0], P)
         out[0, k] = q_in(x[0], P, b)
         out[1, k] = q_out(x[0], x1, P, b)
@@ -596,6 +606,9 @@ def derive_into(P):
     P[I_P1K] = P[I_P1] ** P[I_KINV]
     P[I_P0K] = P[I_P0] ** P[I_KINV]
     P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
+    # the held load: a run slot's target (pack fills it, then derives again), computed once per
+    # run and again after a change of the load fit (_apply_changes), never per step
+    P[I_FTARGET] = load_force(P[I_TARGET], P)
 
 
 # --- changes during a run (model.inputs) ----------------------------------------------------------
@@ -915,6 +928,7 @@ def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     P = _pack_params_cached(ctx.p).copy()
     for i, source in _T.run_slots:
         P[i] = source(ctx)
+    derive_into(P)  # the derived slots that read a run slot (the held load at the target)
     pr = ctx.sc.profile
     if pr is not None and pr.shape == "table":
         return P, np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)

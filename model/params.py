@@ -459,6 +459,14 @@ class ServoParams(_Physical):
         group="Aerodynamic load",
     )
     c3: float = _q(-1.424, "rad", "rad", -10.0, 10.0, "Load fit phase 3.", group="Aerodynamic load")
+    load_model: Literal["angle_dependent", "held_at_target"] = Field(
+        "angle_dependent",
+        description="The load in the dynamics. 'angle_dependent': Eq. 12's F(theta) at every instant "
+        "(both presets). 'held_at_target': F(theta_target) through the run, the paper's 'compensated "
+        "in advance' reading of its dynamic study (the scenario's target; kinds without a target use "
+        "its target field too). Static curves always use F(theta).",
+        json_schema_extra={"group": "Aerodynamic load"},
+    )
     load_scale: float = _q(
         1.0,
         "1",

@@ -49,7 +49,7 @@ from scipy.optimize import brentq
 
 from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
-from .aero import load_force, load_torque
+from .aero import piston_load
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
 from .hybrid import (
     EVENT_TOL,
@@ -322,7 +322,7 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
         vol = p.V + p.A1 * y
         dp2 = p.n_poly * (p.R * p.T2 * net - p2 * p.A1 * v) / vol
     if mode == FREE:
-        dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p)
+        dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p, ctx.sc.target)
     else:
         dy, dv = 0.0, 0.0
     di = armature_rate(ia, i_cmd, p)
@@ -331,7 +331,7 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
 
 def net_drive(x: np.ndarray, ctx: Context) -> float:
     """The drive force on the piston at state x (:func:`model.actuator.drive_force`)."""
-    return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p))
+    return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p, ctx.sc.target))
 
 
 def guard(ev: int, x: np.ndarray, ctx: Context) -> float:
@@ -775,6 +775,7 @@ def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]
     i_cmd, sp, _ = command(t, X, ctx)
     i_coil = X[4] if p.tau_tm > 0 else np.asarray(i_cmd, dtype=float)
     x1 = gap(i_coil, p)
+    f = np.asarray(piston_load(theta, p, ctx.sc.target))  # the load in force (load_model)
     return {
         "p2": p2,
         "Q1": np.asarray(q_in(p2, p)),
@@ -784,8 +785,8 @@ def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]
         "y": y,
         "v": v,
         "theta": theta,
-        "F": np.asarray(load_force(theta, p)),
-        "M": np.asarray(load_torque(theta, p)),
+        "F": f,
+        "M": f * np.asarray(dy_dtheta(theta, p)),  # model.aero.load_torque of the load in force
         "setpoint": np.asarray(sp, dtype=float) * np.ones_like(t),
     }
 

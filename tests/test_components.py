@@ -224,3 +224,23 @@ def test_friction_opposes_motion(v):
         f = friction_force(v, p)
         assert f * v >= 0
         assert abs(f) <= max(p.Fc, p.Fs) + 1e-12
+
+
+def test_held_load_is_the_target_force_whatever_theta():
+    from model.actuator import drive_force
+    from model.aero import piston_load
+
+    held = ServoParams(load_model="held_at_target")
+    target = math.radians(80)
+    f80 = float(load_force(target, P))
+    assert f80 == pytest.approx(35.2, abs=0.05)
+    for th in np.linspace(0, math.pi / 2, 19):
+        assert float(piston_load(th, held, target)) == pytest.approx(f80, rel=1e-15)
+        assert float(piston_load(th, P, target)) == pytest.approx(float(load_force(th, P)), rel=1e-15)
+        d_held = float(drive_force(1.5e5, 0.02, th, held, target))
+        d_angle = float(drive_force(1.5e5, 0.02, th, P, target))
+        assert d_held - d_angle == pytest.approx(float(load_force(th, P)) - f80, abs=1e-9)
+    th = np.linspace(0, 1, 5)
+    assert np.shape(piston_load(th, held, target)) == th.shape
+    # the static curves keep F(theta) under either model
+    assert holding_pressure(0.5, held) == pytest.approx(float(holding_pressure(0.5, P)), rel=1e-15)

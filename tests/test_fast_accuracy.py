@@ -297,3 +297,49 @@ def test_area_curtain_twin(law):
         for p2 in (1.1e5, 1.6e5):
             assert C.q_out(p2, x1, P) == pytest.approx(float(q_out(p2, x1, p)), rel=REL, abs=1e-20)
     assert C.static_pressure(2e-4, P) == pytest.approx(float(static_pressure(2e-4, p)), rel=1e-12)
+
+
+OPTIONS = {
+    "held-paper": ServoParams(load_model="held_at_target"),
+    "held-physical": ServoParams.preset("physical", load_model="held_at_target"),
+}
+
+
+@pytest.mark.parametrize("p", list(OPTIONS.values()), ids=list(OPTIONS))
+@pytest.mark.parametrize("sc", [SCENARIOS[0], SCENARIOS[2], SCENARIOS[4]], ids=lambda s: s.kind)
+def test_option_twins(p, sc):
+    """The options' twins (the load in force, the chamber) on the rhs, the series and the guards."""
+    from model.aero import piston_load
+    from model.hybrid import EVENTS
+    from model.system import guard, series_compiled, series_of
+
+    ctx, P, times, values = _P(p, sc)
+    rng = np.random.default_rng(5)
+    out = np.empty(5)
+    for th in np.linspace(0, math.pi / 2, 13):
+        want = float(piston_load(th, p, sc.target))
+        assert C.piston_load(th, P) == pytest.approx(want, rel=REL, abs=1e-12)
+        assert C.drive_force(1.5e5, 0.01, th, P) == pytest.approx(
+            float(drive_force(1.5e5, 0.01, th, p, sc.target)), rel=1e-9
+        )
+    for _ in range(30):
+        x = np.array([rng.uniform(p.p0, p.p1), rng.uniform(0, ctx.stroke), rng.uniform(-0.2, 0.2), 0.0, 0.02])
+        t = rng.uniform(0, 3)
+        for mode in (C.FREE, C.LOW, C.HIGH):
+            C.rhs_into(t, x, mode, P, ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out)
+            np.testing.assert_allclose(out, rhs(t, x, ctx, mode), rtol=1e-9, atol=1e-12)
+        for ev in range(len(EVENTS)):
+            g = C.guard(ev, x, P, ctx.theta_grid, ctx.y_grid)
+            assert g == pytest.approx(guard(ev, x, ctx), rel=1e-12, abs=1e-12)
+    t = np.linspace(0, 3, 20)
+    X = np.vstack([np.linspace(p.p0, p.p1, 20), np.linspace(0, ctx.stroke, 20), np.zeros((3, 20))])
+    want, got = series_of(t, X, ctx), series_compiled(t, X, ctx)
+    for name in want:
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-9, atol=1e-15, err_msg=name)
+
+
+@pytest.mark.parametrize("name", ["held-paper"])
+def test_fast_path_matches_tight_reference_under_options(name):
+    p = OPTIONS[name]
+    sc = Scenario(kind="feedforward_step", target="80 deg", t_end=3.0)
+    _assert_close(simulate(p, sc), _reference(p, sc, "Radau"))

@@ -183,3 +183,19 @@ def test_a_derived_series_needs_no_twin(monkeypatch):
         r = simulate(ServoParams(), Scenario(kind="angle_step", t_end=0.3, solver={"method": method}))
         np.testing.assert_array_equal(r["Qnet"], r["Q1"] - r["Q2"])
         assert r.to_dict(["Qnet"])["units"]["Qnet"] == "kg/s"
+
+
+@pytest.mark.parametrize("load_model", ["angle_dependent", "held_at_target"])
+def test_breakaway_under_either_load_model(load_model):
+    """The piston leaves its closed stop at (p0 A01 + preload + F + Fc) / A1: F = F(0) with the
+    angle-dependent load (26.0 kPa gauge), F(target) = 35.2 N held (37.8 kPa gauge)."""
+    from model.aero import load_force
+
+    p = ServoParams(load_model=load_model)
+    r = simulate(p, Scenario(t_end=1.0), n_points=20001)
+    t_leave = r.events[0]["t"]
+    assert r.events[0]["event"] == "leaves closed stop"
+    f = load_force(math.radians(80) if load_model == "held_at_target" else 0.0, p)
+    want = (p.p0 * p.A01 + p.preload + float(f) + p.Fc) / p.A1
+    assert np.interp(t_leave, r.t, r.series["p2"]) == pytest.approx(want, abs=5.0)
+    assert (want - p.p0) / 1e3 == pytest.approx(26.0 if load_model == "angle_dependent" else 37.76, abs=0.01)
