@@ -90,7 +90,7 @@ from .kinds import (
     SHAPES,
 )
 from .linkage import ROOT_FLOOR
-from .params import ServoParams
+from .params import CHAMBERS, ServoParams
 from .rodas4 import (
     J_NFEV,
     J_NREJ,
@@ -202,7 +202,7 @@ I_TMC = _T.field("tm_c0")
 I_TAUTM = _T.field("tau_tm")
 I_IMAX = _T.field("i_max")
 I_V = _T.field("V")
-I_POLY = _T.field("chamber", _flag("polytropic"))
+I_CHAMBER = _T.field("chamber", lambda v: float(CHAMBERS.index(v)))  # model.params.CHAMBERS
 I_NPOLY = _T.field("n_poly")
 I_A1 = _T.field("A1")
 I_A01 = _T.field("A01")
@@ -268,6 +268,8 @@ _NOT_PACKED = {
     "stroke": "the stroke comes from the run's context (ctx.stroke = ServoParams.stroke_eff)",
 }
 N_P = _T.close(ServoParams, _NOT_PACKED)
+CHAMBER_ISOTHERMAL = float(CHAMBERS.index("isothermal"))  # the values of P[I_CHAMBER]
+CHAMBER_ADIABATIC = float(CHAMBERS.index("adiabatic"))
 
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------
@@ -516,8 +518,11 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     x1 = gap(i_coil, P)
     b = root_k(p2, P)
     net = q_in(p2, P, b) - q_out(p2, x1, P, b)
-    if P[I_POLY] < 0.5:
+    chamber = P[I_CHAMBER]
+    if chamber == CHAMBER_ISOTHERMAL:
         dp2 = P[I_R] * P[I_T2] / P[I_V] * net
+    elif chamber == CHAMBER_ADIABATIC:
+        dp2 = P[I_K] * P[I_R] * P[I_T2] / P[I_V] * net
     else:
         vol = P[I_V] + P[I_A1] * y
         dp2 = P[I_NPOLY] * (P[I_R] * P[I_T2] * net - p2 * P[I_A1] * v) / vol

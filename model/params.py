@@ -24,13 +24,17 @@ The presets:
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from .units import UnitError, from_si, to_si
 
 DEG = math.pi / 180.0
+
+# The chamber equations (ServoParams.chamber), in the order the compiled path numbers them.
+ChamberModel = Literal["isothermal", "polytropic", "adiabatic"]
+CHAMBERS: tuple[str, ...] = get_args(ChamberModel)
 
 # The headings the parameters are shown under, in their order (each field names its own).
 GROUPS: tuple[str, ...] = (
@@ -323,10 +327,12 @@ class ServoParams(_Physical):
     V: float = _q(
         50e-6, "m^3", "mL", 1e-6, 1e-3, "Rodless (control) chamber volume, Table 1.", group="Chamber"
     )
-    chamber: Literal["isothermal", "polytropic"] = Field(
+    chamber: ChamberModel = Field(
         "isothermal",
-        description="'isothermal': the paper's fixed volume at T2 (Eq. 7). 'polytropic': "
-        "extension, volume V + A1*y, exponent n_poly, gas temperature held at T2.",
+        description="'isothermal': the paper's fixed volume at T2 (Eq. 7). 'adiabatic': the fixed "
+        "volume filled adiabatically (exponent k, gas temperature held at T2), the paper's words "
+        "'the process is adiabatic'. 'polytropic': extension, volume V + A1*y, exponent n_poly, gas "
+        "temperature held at T2.",
         json_schema_extra={"group": "Chamber"},
     )
     n_poly: float = _q(

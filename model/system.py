@@ -306,6 +306,8 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     r"""Right-hand side dx/dt of the servo valve.
 
     Chamber, isothermal fixed volume (the paper, Eq. 7): :math:`\dot p_2 = \frac{R T_2}{V}(Q_1 - Q_2)`.
+    Adiabatic fixed volume (the paper's "the process is adiabatic"):
+    :math:`\dot p_2 = \frac{k R T_2}{V}(Q_1 - Q_2)`, the gas temperature held at T2.
     Polytropic, growing volume (extension):
     :math:`\dot p_2 = \frac{n R T_2}{V + A_1 y}(Q_1 - Q_2) - \frac{n p_2 A_1 \dot y}{V + A_1 y}`.
     Piston: Eq. 9 (:func:`model.actuator.acceleration`), frozen on a stop.
@@ -318,6 +320,8 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     net = q_in(p2, p) - q_out(p2, x1, p)
     if p.chamber == "isothermal":
         dp2 = p.R * p.T2 / p.V * net
+    elif p.chamber == "adiabatic":
+        dp2 = p.k * p.R * p.T2 / p.V * net
     else:
         vol = p.V + p.A1 * y
         dp2 = p.n_poly * (p.R * p.T2 * net - p2 * p.A1 * v) / vol

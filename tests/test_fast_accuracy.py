@@ -302,6 +302,8 @@ def test_area_curtain_twin(law):
 OPTIONS = {
     "held-paper": ServoParams(load_model="held_at_target"),
     "held-physical": ServoParams.preset("physical", load_model="held_at_target"),
+    "adiabatic": ServoParams(chamber="adiabatic"),
+    "bore-small-d2": ServoParams(d1="0.5 mm", d2="0.7 mm", nozzle_area="bore_limited"),
 }
 
 
@@ -338,7 +340,7 @@ def test_option_twins(p, sc):
         np.testing.assert_allclose(got[name], want[name], rtol=1e-9, atol=1e-15, err_msg=name)
 
 
-@pytest.mark.parametrize("name", ["held-paper"])
+@pytest.mark.parametrize("name", ["held-paper", "adiabatic"])
 def test_fast_path_matches_tight_reference_under_options(name):
     p = OPTIONS[name]
     sc = Scenario(kind="feedforward_step", target="80 deg", t_end=3.0)

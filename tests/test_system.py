@@ -199,3 +199,24 @@ def test_breakaway_under_either_load_model(load_model):
     want = (p.p0 * p.A01 + p.preload + float(f) + p.Fc) / p.A1
     assert np.interp(t_leave, r.t, r.series["p2"]) == pytest.approx(want, abs=5.0)
     assert (want - p.p0) / 1e3 == pytest.approx(26.0 if load_model == "angle_dependent" else 37.76, abs=0.01)
+
+
+def test_adiabatic_chamber_is_k_times_the_isothermal_one():
+    from model.system import FREE, make_context, rhs
+
+    iso, adi = ServoParams(), ServoParams(chamber="adiabatic")
+    sc = Scenario(kind="current_step", current="20 mA")
+    c_iso, c_adi = make_context(iso, sc), make_context(adi, sc)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = np.array([rng.uniform(iso.p0, iso.p1), rng.uniform(0, 0.04), rng.uniform(-0.1, 0.1), 0.0, 0.02])
+        d_iso, d_adi = rhs(0.5, x, c_iso, FREE), rhs(0.5, x, c_adi, FREE)
+        assert d_adi[0] == pytest.approx(iso.k * d_iso[0], rel=1e-12)
+        np.testing.assert_array_equal(d_adi[1:], d_iso[1:])
+
+
+def test_adiabatic_chamber_settles_k_times_faster():
+    t_iso = simulate(ServoParams()).metrics["p2"].settling_time_2pct
+    t_adi = simulate(ServoParams(chamber="adiabatic")).metrics["p2"].settling_time_2pct
+    assert t_adi == pytest.approx(t_iso / 1.4, rel=2e-3)
+    assert t_adi == pytest.approx(0.632 / 1.4, rel=0.01)
