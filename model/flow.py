@@ -177,16 +177,36 @@ def gap_for_pressure(p2: Real, p: ServoParams) -> Real:
     return x1 if x1.ndim else float(x1)
 
 
-def valve_linearisation(x1: float, p: ServoParams) -> dict[str, float]:
+def chamber_capacity(p: ServoParams, y: float = 0.0) -> tuple[float, float]:
+    """The chamber's volume (m^3) and exponent in force at stroke y: ``dp2/dt = n R T2 / V (Q1 - Q2)``
+    with the piston held.
+
+    ``isothermal`` (Eq. 6): (V, 1). ``adiabatic``: (V, k). ``polytropic`` (growing volume): the
+    grown volume ``V + A1 y`` and ``n_poly``.
+    """
+    if p.chamber == "isothermal":
+        return p.V, 1.0
+    if p.chamber == "adiabatic":
+        return p.V, p.k
+    return p.V + p.A1 * y, p.n_poly
+
+
+def valve_linearisation(x1: float, p: ServoParams, y: float | None = None) -> dict[str, float]:
     r"""The flapper valve linearised about its static point at gap x1, Eqs. 4 and 8.
 
     .. math::
-        \frac{V}{R T_2}\dot{\delta p_2} + \left(\frac{\partial Q_2}{\partial p_2}
+        \frac{V}{n R T_2}\dot{\delta p_2} + \left(\frac{\partial Q_2}{\partial p_2}
         - \frac{\partial Q_1}{\partial p_2}\right)\delta p_2 = -\frac{\partial Q_2}{\partial x_1}\delta x_1
 
-    a first-order lag with ``tau = V / (R T2 (dQ2/dp2 - dQ1/dp2))`` and static gain
+    a first-order lag with ``tau = V / (n R T2 (dQ2/dp2 - dQ1/dp2))`` and static gain
     ``K = -(dQ2/dx1) / (dQ2/dp2 - dQ1/dp2)`` (Pa/m). The partial derivatives are central
-    differences of Eqs. 2-3.
+    differences of Eqs. 2-3 (under the nozzle law in force). V and n are the chamber's in force
+    (:func:`chamber_capacity`): the paper's Eq. 8 (isothermal) has n = 1 and the fixed V; the
+    adiabatic fixed volume n = k; the growing (polytropic) chamber n_poly and the grown volume
+    ``V + A1 y`` at the operating point, y the stroke there (default: the static opening at the
+    point's pressure, from the closed stop; :func:`model.linearize.linearize` passes its own).
+    Eq. 8 holds the piston still (dy/dt = 0): the growing chamber's ``p2 A1 dy/dt`` term and the
+    load are the whole-system linearisation's business, not this one's.
     """
     p02 = float(static_pressure(x1, p))
     hp = 1e-4 * p02
@@ -195,12 +215,20 @@ def valve_linearisation(x1: float, p: ServoParams) -> dict[str, float]:
     dq2p = float(q_out(p02 + hp, x1, p) - q_out(p02 - hp, x1, p)) / (2 * hp)
     dq2x = float(q_out(p02, x1 + hx, p) - q_out(p02, max(x1 - hx, 0.0), p)) / (x1 + hx - max(x1 - hx, 0.0))
     s = dq2p - dq1
+    if y is None and p.chamber == "polytropic":
+        from .actuator import static_opening
+        from .linkage import y_of_theta
+
+        y = float(y_of_theta(static_opening(p02, p), p))
+    volume, exponent = chamber_capacity(p, 0.0 if y is None else y)
     return {
         "p2": p02,
         "gap": float(x1),
         "dQ1_dp2": dq1,
         "dQ2_dp2": dq2p,
         "dQ2_dx1": dq2x,
-        "tau": p.V / (p.R * p.T2 * s),
+        "volume": volume,
+        "exponent": exponent,
+        "tau": volume / (exponent * p.R * p.T2 * s),
         "gain": -dq2x / s,
     }

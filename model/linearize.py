@@ -4,7 +4,16 @@ The whole-system linearisation perturbs the right-hand side of :mod:`model.syste
 equilibrium at opening ``theta`` (off the stops, so the mechanics are free), with the coil current
 as the input. States [p2, y, v] (plus the armature current with the lag on); outputs theta and p2.
 The smooth friction linearises to a viscous term ``Fc / v_smooth`` (1650 N s/m at the defaults),
-the source of the fast pole near -5e3 1/s.
+the source of the fast pole near -5e3 1/s; a friction law with a stuck mode would be linearised on
+its sliding branch (the piston moves in a small-signal response about a free equilibrium).
+
+Under the options in force: the chamber (isothermal, adiabatic, polytropic with the volume grown
+to ``V + A1 y``) and the nozzle law enter through :func:`model.system.rhs`; the load model too, the
+operating point being the target (``held_at_target`` holds the load at F(theta) of the operating
+point, so the load's slope dF/dtheta drops out of the stiffness). Eq. 8 (:attr:`Linearisation.eq8`)
+uses the chamber in force with the stroke of the operating point
+(:func:`model.flow.valve_linearisation`); it holds the piston still, so the load model does not
+enter it.
 """
 
 from __future__ import annotations
@@ -120,15 +129,16 @@ def linearize(p: ServoParams, theta: float) -> Linearisation:
     i0 = float(current_for_gap(x1, p)) if np.isfinite(x1) else float("nan")
     if not np.isfinite(i0):
         raise ModelError(f"theta = {np.rad2deg(theta):g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA")
-    sc = Scenario(kind="current_step", current=i0)
+    sc = Scenario(kind="current_step", current=i0, target=theta)  # the target: a held load's
     ctx = make_context(p, sc)
     lag = p.tau_tm > 0
     idx = [0, 1, 2] + ([4] if lag else [])
-    x0 = np.array([p2, float(y_of_theta(theta, p)), 0.0, 0.0, i0])
+    y0 = float(y_of_theta(theta, p))
+    x0 = np.array([p2, y0, 0.0, 0.0, i0])
 
     def f(x: np.ndarray, u: float) -> np.ndarray:
-        sc_u = Scenario(kind="current_step", current=min(max(u, 0.0), p.i_max))
-        c = replace(ctx, sc=sc_u)  # the same tables, another input current
+        sc_u = sc.model_copy(update={"current": min(max(u, 0.0), p.i_max)})
+        c = replace(ctx, sc=sc_u)  # the same tables and target, another input current
         return rhs(0.0, x, c, FREE)[idx]
 
     n = len(idx)
@@ -147,4 +157,4 @@ def linearize(p: ServoParams, theta: float) -> Linearisation:
     C[1, 0] = 1.0
     D = np.zeros((2, 1))
     names = ("p2", "y", "v") + (("i",) if lag else ())
-    return Linearisation(theta, i0, p2, A, B, C, D, names, ("theta", "p2"), valve_linearisation(x1, p))
+    return Linearisation(theta, i0, p2, A, B, C, D, names, ("theta", "p2"), valve_linearisation(x1, p, y0))

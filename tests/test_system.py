@@ -220,3 +220,27 @@ def test_adiabatic_chamber_settles_k_times_faster():
     t_adi = simulate(ServoParams(chamber="adiabatic")).metrics["p2"].settling_time_2pct
     assert t_adi == pytest.approx(t_iso / 1.4, rel=2e-3)
     assert t_adi == pytest.approx(0.632 / 1.4, rel=0.01)
+
+
+def test_eq8_and_linearize_under_the_options():
+    from model.linearize import linearize
+    from model.linkage import y_of_theta
+
+    th = math.radians(80)
+    base = linearize(P, th)
+    adi = linearize(ServoParams(chamber="adiabatic"), th)
+    assert adi.eq8["tau"] == pytest.approx(base.eq8["tau"] / P.k, rel=1e-12)
+    phys = ServoParams.preset("physical")
+    lp = linearize(phys, th)
+    grown = phys.V + phys.A1 * float(y_of_theta(th, phys))
+    assert lp.eq8["volume"] == pytest.approx(grown, rel=1e-12) and lp.eq8["exponent"] == phys.n_poly
+    s = lp.eq8["dQ2_dp2"] - lp.eq8["dQ1_dp2"]
+    assert lp.eq8["tau"] == pytest.approx(grown / (phys.n_poly * phys.R * phys.T2 * s), rel=1e-12)
+    assert lp.eq8["tau"] > 3 * base.eq8["tau"]
+    # held at the operating point: the load's slope leaves the stiffness, the plant pole past the
+    # peak of the holding pressure (+1.97 1/s) becomes the spring's over the friction's damping
+    held = linearize(ServoParams(load_model="held_at_target"), th)
+    assert max(base.poles().real) > 1.5
+    slow = max(held.poles().real)
+    assert slow == pytest.approx(-P.ky / (P.Fc / P.v_smooth + P.By), rel=0.02)
+    assert held.eq8["tau"] == base.eq8["tau"]  # Eq. 8 holds the piston: the load does not enter
