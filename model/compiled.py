@@ -171,6 +171,15 @@ class SlotTable:
         return len(self.names)
 
 
+# the values of P[I_CHAMBER]: the compiled path's own numbering of model.params.CHAMBERS
+CHAMBER_ISOTHERMAL, CHAMBER_POLYTROPIC, CHAMBER_ADIABATIC = 0.0, 1.0, 2.0
+_CHAMBER_NUMBER = {
+    "isothermal": CHAMBER_ISOTHERMAL,
+    "polytropic": CHAMBER_POLYTROPIC,
+    "adiabatic": CHAMBER_ADIABATIC,
+}
+
+
 def _flag(value: str) -> Callable[[Any], float]:
     return lambda v: float(v == value)
 
@@ -202,7 +211,7 @@ I_TMC = _T.field("tm_c0")
 I_TAUTM = _T.field("tau_tm")
 I_IMAX = _T.field("i_max")
 I_V = _T.field("V")
-I_CHAMBER = _T.field("chamber", lambda v: float(CHAMBERS.index(v)))  # model.params.CHAMBERS
+I_CHAMBER = _T.field("chamber", lambda v: _CHAMBER_NUMBER[v])  # model.params.CHAMBERS
 I_NPOLY = _T.field("n_poly")
 I_A1 = _T.field("A1")
 I_A01 = _T.field("A01")
@@ -268,8 +277,8 @@ _NOT_PACKED = {
     "stroke": "the stroke comes from the run's context (ctx.stroke = ServoParams.stroke_eff)",
 }
 N_P = _T.close(ServoParams, _NOT_PACKED)
-CHAMBER_ISOTHERMAL = float(CHAMBERS.index("isothermal"))  # the values of P[I_CHAMBER]
-CHAMBER_ADIABATIC = float(CHAMBERS.index("adiabatic"))
+if set(_CHAMBER_NUMBER) != set(CHAMBERS):
+    raise RuntimeError("model.compiled._CHAMBER_NUMBER must number every chamber of model.params.CHAMBERS")
 
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------

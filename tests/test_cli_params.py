@@ -30,7 +30,7 @@ def test_json_lists_every_parameter_with_units_range_and_presets(listing):
     assert d1["presets"] == {"paper": pytest.approx(1e-3), "physical": pytest.approx(1e-3)}
     assert rows["b0"]["range"] == "-80 .. 80 deg"
     # a choice field (a Literal) gives its choices, and the presets differ where PRESETS says
-    assert rows["chamber"]["choices"] == ["isothermal", "polytropic"]
+    assert rows["chamber"]["choices"] == ["isothermal", "polytropic", "adiabatic"]
     assert rows["chamber"]["presets"] == {"paper": "isothermal", "physical": "polytropic"}
     assert rows["tau_tm"]["presets"]["physical"] == pytest.approx(0.005)
     assert rows["T0"]["presets"]["paper"] is None

@@ -94,7 +94,7 @@ def test_parameter_table_has_units_and_ranges():
     assert rows["d1"]["unit"] == "m" and rows["d1"]["display_unit"] == "mm"
     assert rows["d1"]["display_range"] == [0.05, 5.0]
     assert rows["p1"]["display_unit"] == "kPa"
-    assert rows["chamber"]["choices"] == ["isothermal", "polytropic"]
+    assert rows["chamber"]["choices"] == ["isothermal", "polytropic", "adiabatic"]
     assert all(r["description"] for r in rows.values())
 
 

@@ -33,7 +33,9 @@ def test_monte_carlo_reproducible_and_within_tolerance():
 
 
 def test_run_study_rows_and_failed_case():
-    rows = run_study(P, Scenario(t_end=2.0), [{"d1": 1e-3}, {"d1": 0.25e-3}], hold=["n"])
+    # d1 = 0.25 mm with n held runs under Eq. 3 as printed; with the bore limit 80 deg is out of reach
+    bore = ServoParams(nozzle_area="bore_limited")
+    rows = run_study(bore, Scenario(t_end=2.0), [{"d1": 1e-3}, {"d1": 0.25e-3}], hold=["n"])
     assert rows[0]["ok"] and rows[0]["p2.settling_time_2pct"] == pytest.approx(0.632, rel=0.05)
     assert not rows[1]["ok"] and "cannot be held" in rows[1]["error"]
     assert [r["case"] for r in rows] == [0, 1]
