@@ -90,7 +90,7 @@ from .kinds import (
     SHAPES,
 )
 from .linkage import ROOT_FLOOR
-from .params import ServoParams
+from .params import CHAMBERS, ServoParams
 from .rodas4 import (
     J_NFEV,
     J_NREJ,
@@ -171,6 +171,15 @@ class SlotTable:
         return len(self.names)
 
 
+# the values of P[I_CHAMBER]: the compiled path's own numbering of model.params.CHAMBERS
+CHAMBER_ISOTHERMAL, CHAMBER_POLYTROPIC, CHAMBER_ADIABATIC = 0.0, 1.0, 2.0
+_CHAMBER_NUMBER = {
+    "isothermal": CHAMBER_ISOTHERMAL,
+    "polytropic": CHAMBER_POLYTROPIC,
+    "adiabatic": CHAMBER_ADIABATIC,
+}
+
+
 def _flag(value: str) -> Callable[[Any], float]:
     return lambda v: float(v == value)
 
@@ -195,13 +204,14 @@ I_R = _T.field("R")
 I_D1 = _T.field("d1")
 I_D2 = _T.field("d2")
 I_LC0 = _T.field("lc0")
+I_BORE = _T.field("nozzle_area", _flag("bore_limited"))
 I_TMA = _T.field("tm_a0")
 I_TMB = _T.field("tm_b0")
 I_TMC = _T.field("tm_c0")
 I_TAUTM = _T.field("tau_tm")
 I_IMAX = _T.field("i_max")
 I_V = _T.field("V")
-I_POLY = _T.field("chamber", _flag("polytropic"))
+I_CHAMBER = _T.field("chamber", lambda v: _CHAMBER_NUMBER[v])  # model.params.CHAMBERS
 I_NPOLY = _T.field("n_poly")
 I_A1 = _T.field("A1")
 I_A01 = _T.field("A01")
@@ -228,6 +238,7 @@ I_LA3 = _T.field("a3")
 I_LB3 = _T.field("b3")
 I_LC3 = _T.field("c3")
 I_LSCALE = _T.field("load_scale")
+I_HELD = _T.field("load_model", _flag("held_at_target"))
 # derived from the fields (derive_into)
 I_TSUP = _T.derived("T_supply")  # ServoParams.T_supply
 I_RC = _T.derived("critical_ratio")  # of k
@@ -236,6 +247,7 @@ I_KINV = _T.derived("1/k")
 I_P1K = _T.derived("p1^(1/k)")
 I_P0K = _T.derived("p0^(1/k)")
 I_FSTATIC = _T.derived("static_friction")  # model.actuator.static_friction
+I_FTARGET = _T.derived("load_at_target")  # load_force(target): the held load (piston_load)
 # the scenario and its context
 I_LAW = _T.run("law", lambda ctx: float(ctx.sc.law.number))  # model.kinds.LAWS
 I_CLOSED = _T.run("law.closed_loop", lambda ctx: float(ctx.sc.law.closed_loop))
@@ -265,6 +277,8 @@ _NOT_PACKED = {
     "stroke": "the stroke comes from the run's context (ctx.stroke = ServoParams.stroke_eff)",
 }
 N_P = _T.close(ServoParams, _NOT_PACKED)
+if set(_CHAMBER_NUMBER) != set(CHAMBERS):
+    raise RuntimeError("model.compiled._CHAMBER_NUMBER must number every chamber of model.params.CHAMBERS")
 
 
 # --- component twins (each mirrors the function of the same name in its module) ------------------
@@ -328,9 +342,19 @@ def q_in(p2, P, b=-1.0):
 
 
 @jit(inline="always")
+def area_curtain(x1, P):
+    """Twin of :func:`model.flow.area_curtain`: the curtain, or curtain and bore in series."""
+    ac = math.pi * P[I_D2] * max(x1, 0.0)
+    if P[I_BORE] < 0.5:
+        return ac
+    ab = math.pi * P[I_D2] ** 2 / 4.0
+    return ac * ab / math.sqrt(ac * ac + ab * ab)
+
+
+@jit(inline="always")
 def q_out(p2, x1, P, b=-1.0):
     """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`); ``b`` as in q_in."""
-    area = math.pi * P[I_D2] * min(max(x1, 0.0), P[I_D2] / 4.0)
+    area = area_curtain(x1, P)
     return orifice_flow(
         area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
     )  # fmt: skip
@@ -369,6 +393,14 @@ def load_force(theta, P):
 
 
 @jit(inline="always")
+def piston_load(theta, P):
+    """Twin of :func:`model.aero.piston_load` (the target's force is P[I_FTARGET], derive_into)."""
+    if P[I_HELD] > 0.5:
+        return P[I_FTARGET]
+    return load_force(theta, P)
+
+
+@jit(inline="always")
 def dy_dtheta(theta, P):
     """Twin of :func:`model.linkage.dy_dtheta`."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
@@ -387,7 +419,7 @@ def spring_force(y, P):
 @jit(inline="always")
 def drive_force(p2, y, theta, P):
     """Twin of :func:`model.actuator.drive_force`."""
-    return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - load_force(theta, P)
+    return (p2 * P[I_A1] - P[I_P0] * P[I_A01]) - spring_force(y, P) - piston_load(theta, P)
 
 
 @jit(inline="always")
@@ -495,8 +527,11 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     x1 = gap(i_coil, P)
     b = root_k(p2, P)
     net = q_in(p2, P, b) - q_out(p2, x1, P, b)
-    if P[I_POLY] < 0.5:
+    chamber = P[I_CHAMBER]
+    if chamber == CHAMBER_ISOTHERMAL:
         dp2 = P[I_R] * P[I_T2] / P[I_V] * net
+    elif chamber == CHAMBER_ADIABATIC:
+        dp2 = P[I_K] * P[I_R] * P[I_T2] / P[I_V] * net
     else:
         vol = P[I_V] + P[I_A1] * y
         dp2 = P[I_NPOLY] * (P[I_R] * P[I_T2] * net - p2 * P[I_A1] * v) / vol
@@ -524,7 +559,7 @@ def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, o
         i_cmd, sp, _ = command_at(t[k], x, theta, P, th_grid, iff_grid, times, values)
         i_coil = x[4] if tau > 0 else i_cmd
         x1 = gap(i_coil, P)
-        f = load_force(theta, P)
+        f = piston_load(theta, P)
         b = root_k(x[0], P)
         out[0, k] = q_in(x[0], P, b)
         out[1, k] = q_out(x[0], x1, P, b)
@@ -585,6 +620,9 @@ def derive_into(P):
     P[I_P1K] = P[I_P1] ** P[I_KINV]
     P[I_P0K] = P[I_P0] ** P[I_KINV]
     P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
+    # the held load: a run slot's target (pack fills it, then derives again), computed once per
+    # run and again after a change of the load fit (_apply_changes), never per step
+    P[I_FTARGET] = load_force(P[I_TARGET], P)
 
 
 # --- changes during a run (model.inputs) ----------------------------------------------------------
@@ -904,6 +942,7 @@ def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     P = _pack_params_cached(ctx.p).copy()
     for i, source in _T.run_slots:
         P[i] = source(ctx)
+    derive_into(P)  # the derived slots that read a run slot (the held load at the target)
     pr = ctx.sc.profile
     if pr is not None and pr.shape == "table":
         return P, np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)

@@ -11,24 +11,30 @@ pressure) live here and nowhere else.
 The presets:
 
 ``paper``
-    the paper's isothermal fixed-volume chamber, static torque motor, smooth Coulomb friction,
-    calibrated as ``docs/model.md`` explains so that the baseline response time is 0.632 s.
+    the paper's equations as printed: Eq. 3's uncapped curtain area, the isothermal
+    fixed-volume chamber, static torque motor, smooth Coulomb friction, the load F(theta) at
+    every instant; calibrated as ``docs/model.md`` explains so that the baseline response time
+    is 0.632 s.
 ``physical``
-    the extensions on: a chamber whose volume grows with the stroke, filled adiabatically
-    (polytropic exponent k, gas temperature held at T2), Stribeck friction and a first-order lag
-    of the torque-motor armature.
+    the extensions on: the nozzle's vent limited by its bore, a chamber whose volume grows with
+    the stroke, filled adiabatically (polytropic exponent k, gas temperature held at T2),
+    Stribeck friction and a first-order lag of the torque-motor armature.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from .units import UnitError, from_si, to_si
 
 DEG = math.pi / 180.0
+
+# The chamber equations (ServoParams.chamber), in the order the compiled path numbers them.
+ChamberModel = Literal["isothermal", "polytropic", "adiabatic"]
+CHAMBERS: tuple[str, ...] = get_args(ChamberModel)
 
 # The headings the parameters are shown under, in their order (each field names its own).
 GROUPS: tuple[str, ...] = (
@@ -264,6 +270,13 @@ class ServoParams(_Physical):
         "Baffle-nozzle gap reference at zero current, Table 1 (the gap is lc0 - xc).",
         group="Restrictions",
     )
+    nozzle_area: Literal["curtain", "bore_limited"] = Field(
+        "curtain",
+        description="'curtain': Eq. 3 as printed, the curtain area pi*d2*x1, uncapped (the paper's "
+        "fixed-n studies rely on it). 'bore_limited': extension, the vent cannot exceed the nozzle's "
+        "bore pi*d2^2/4: curtain and bore in series, 1/A^2 = 1/Ac^2 + 1/Ab^2 (smooth).",
+        json_schema_extra={"group": "Restrictions"},
+    )
     # --- torque motor (Eq. 1, xc = a0 i^2 + b0 i + c0 written in SI) ---------------------------
     tm_a0: float = _q(
         -2.424e-3,
@@ -314,10 +327,12 @@ class ServoParams(_Physical):
     V: float = _q(
         50e-6, "m^3", "mL", 1e-6, 1e-3, "Rodless (control) chamber volume, Table 1.", group="Chamber"
     )
-    chamber: Literal["isothermal", "polytropic"] = Field(
+    chamber: ChamberModel = Field(
         "isothermal",
-        description="'isothermal': the paper's fixed volume at T2 (Eq. 7). 'polytropic': "
-        "extension, volume V + A1*y, exponent n_poly, gas temperature held at T2.",
+        description="'isothermal': the paper's fixed volume at T2 (Eq. 7). 'adiabatic': the fixed "
+        "volume filled adiabatically (exponent k, gas temperature held at T2), the paper's words "
+        "'the process is adiabatic'. 'polytropic': extension, volume V + A1*y, exponent n_poly, gas "
+        "temperature held at T2.",
         json_schema_extra={"group": "Chamber"},
     )
     n_poly: float = _q(
@@ -450,6 +465,14 @@ class ServoParams(_Physical):
         group="Aerodynamic load",
     )
     c3: float = _q(-1.424, "rad", "rad", -10.0, 10.0, "Load fit phase 3.", group="Aerodynamic load")
+    load_model: Literal["angle_dependent", "held_at_target"] = Field(
+        "angle_dependent",
+        description="The load in the dynamics. 'angle_dependent': Eq. 12's F(theta) at every instant "
+        "(both presets). 'held_at_target': F(theta_target) through the run, the paper's 'compensated "
+        "in advance' reading of its dynamic study (the scenario's target; kinds without a target use "
+        "its target field too). Static curves always use F(theta).",
+        json_schema_extra={"group": "Aerodynamic load"},
+    )
     load_scale: float = _q(
         1.0,
         "1",
@@ -534,6 +557,7 @@ class ServoParams(_Physical):
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "physical": {
+        "nozzle_area": "bore_limited",
         "chamber": "polytropic",
         "friction": "stribeck",
         "tau_tm": 0.005,
@@ -541,10 +565,11 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 PRESET_DESCRIPTIONS: dict[str, str] = {
-    "paper": "The paper's model (isothermal fixed 50 mL chamber, static torque motor, smooth "
-    "Coulomb friction), calibrated to its 0.632 s baseline.",
-    "physical": "Extensions on: chamber volume grows with the stroke (polytropic, exponent 1.4, "
-    "temperature held), Stribeck friction (12 N breakaway), 5 ms armature lag.",
+    "paper": "The paper's model (Eq. 3's uncapped curtain area, isothermal fixed 50 mL chamber, "
+    "static torque motor, smooth Coulomb friction), calibrated to its 0.632 s baseline.",
+    "physical": "Extensions on: nozzle vent limited by its bore, chamber volume grows with the "
+    "stroke (polytropic, exponent 1.4, temperature held), Stribeck friction (12 N breakaway), "
+    "5 ms armature lag.",
 }
 
 

@@ -49,7 +49,7 @@ from scipy.optimize import brentq
 
 from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
-from .aero import load_force, load_torque
+from .aero import piston_load
 from .flow import gap_for_pressure, q_in, q_out, static_pressure
 from .hybrid import (
     EVENT_TOL,
@@ -307,6 +307,8 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     r"""Right-hand side dx/dt of the servo valve.
 
     Chamber, isothermal fixed volume (the paper, Eq. 7): :math:`\dot p_2 = \frac{R T_2}{V}(Q_1 - Q_2)`.
+    Adiabatic fixed volume (the paper's "the process is adiabatic"):
+    :math:`\dot p_2 = \frac{k R T_2}{V}(Q_1 - Q_2)`, the gas temperature held at T2.
     Polytropic, growing volume (extension):
     :math:`\dot p_2 = \frac{n R T_2}{V + A_1 y}(Q_1 - Q_2) - \frac{n p_2 A_1 \dot y}{V + A_1 y}`.
     Piston: Eq. 9 (:func:`model.actuator.acceleration`), frozen on a stop.
@@ -319,11 +321,13 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     net = q_in(p2, p) - q_out(p2, x1, p)
     if p.chamber == "isothermal":
         dp2 = p.R * p.T2 / p.V * net
+    elif p.chamber == "adiabatic":
+        dp2 = p.k * p.R * p.T2 / p.V * net
     else:
         vol = p.V + p.A1 * y
         dp2 = p.n_poly * (p.R * p.T2 * net - p2 * p.A1 * v) / vol
     if mode == FREE:
-        dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p)
+        dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p, ctx.sc.target)
     else:
         dy, dv = 0.0, 0.0
     di = armature_rate(ia, i_cmd, p)
@@ -332,7 +336,7 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
 
 def net_drive(x: np.ndarray, ctx: Context) -> float:
     """The drive force on the piston at state x (:func:`model.actuator.drive_force`)."""
-    return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p))
+    return float(drive_force(x[0], x[1], ctx.theta(x[1]), ctx.p, ctx.sc.target))
 
 
 def guard(ev: int, x: np.ndarray, ctx: Context) -> float:
@@ -776,6 +780,7 @@ def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]
     i_cmd, sp, _ = command(t, X, ctx)
     i_coil = X[4] if p.tau_tm > 0 else np.asarray(i_cmd, dtype=float)
     x1 = gap(i_coil, p)
+    f = np.asarray(piston_load(theta, p, ctx.sc.target))  # the load in force (load_model)
     return {
         "p2": p2,
         "Q1": np.asarray(q_in(p2, p)),
@@ -785,8 +790,8 @@ def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]
         "y": y,
         "v": v,
         "theta": theta,
-        "F": np.asarray(load_force(theta, p)),
-        "M": np.asarray(load_torque(theta, p)),
+        "F": f,
+        "M": f * np.asarray(dy_dtheta(theta, p)),  # model.aero.load_torque of the load in force
         "setpoint": np.asarray(sp, dtype=float) * np.ones_like(t),
     }
 

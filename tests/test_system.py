@@ -204,3 +204,64 @@ def test_the_runs_that_never_settled_say_so():
     assert base.metrics["p2"].settled and base.metrics["p2"].settling_time_2pct == pytest.approx(
         0.632, abs=0.002
     )
+
+
+@pytest.mark.parametrize("load_model", ["angle_dependent", "held_at_target"])
+def test_breakaway_under_either_load_model(load_model):
+    """The piston leaves its closed stop at (p0 A01 + preload + F + Fc) / A1: F = F(0) with the
+    angle-dependent load (26.0 kPa gauge), F(target) = 35.2 N held (37.8 kPa gauge)."""
+    from model.aero import load_force
+
+    p = ServoParams(load_model=load_model)
+    r = simulate(p, Scenario(t_end=1.0), n_points=20001)
+    t_leave = r.events[0]["t"]
+    assert r.events[0]["event"] == "leaves closed stop"
+    f = load_force(math.radians(80) if load_model == "held_at_target" else 0.0, p)
+    want = (p.p0 * p.A01 + p.preload + float(f) + p.Fc) / p.A1
+    assert np.interp(t_leave, r.t, r.series["p2"]) == pytest.approx(want, abs=5.0)
+    assert (want - p.p0) / 1e3 == pytest.approx(26.0 if load_model == "angle_dependent" else 37.76, abs=0.01)
+
+
+def test_adiabatic_chamber_is_k_times_the_isothermal_one():
+    from model.system import FREE, make_context, rhs
+
+    iso, adi = ServoParams(), ServoParams(chamber="adiabatic")
+    sc = Scenario(kind="current_step", current="20 mA")
+    c_iso, c_adi = make_context(iso, sc), make_context(adi, sc)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = np.array([rng.uniform(iso.p0, iso.p1), rng.uniform(0, 0.04), rng.uniform(-0.1, 0.1), 0.0, 0.02])
+        d_iso, d_adi = rhs(0.5, x, c_iso, FREE), rhs(0.5, x, c_adi, FREE)
+        assert d_adi[0] == pytest.approx(iso.k * d_iso[0], rel=1e-12)
+        np.testing.assert_array_equal(d_adi[1:], d_iso[1:])
+
+
+def test_adiabatic_chamber_settles_k_times_faster():
+    t_iso = simulate(ServoParams()).metrics["p2"].settling_time_2pct
+    t_adi = simulate(ServoParams(chamber="adiabatic")).metrics["p2"].settling_time_2pct
+    assert t_adi == pytest.approx(t_iso / 1.4, rel=2e-3)
+    assert t_adi == pytest.approx(0.632 / 1.4, rel=0.01)
+
+
+def test_eq8_and_linearize_under_the_options():
+    from model.linearize import linearize
+    from model.linkage import y_of_theta
+
+    th = math.radians(80)
+    base = linearize(P, th)
+    adi = linearize(ServoParams(chamber="adiabatic"), th)
+    assert adi.eq8["tau"] == pytest.approx(base.eq8["tau"] / P.k, rel=1e-12)
+    phys = ServoParams.preset("physical")
+    lp = linearize(phys, th)
+    grown = phys.V + phys.A1 * float(y_of_theta(th, phys))
+    assert lp.eq8["volume"] == pytest.approx(grown, rel=1e-12) and lp.eq8["exponent"] == phys.n_poly
+    s = lp.eq8["dQ2_dp2"] - lp.eq8["dQ1_dp2"]
+    assert lp.eq8["tau"] == pytest.approx(grown / (phys.n_poly * phys.R * phys.T2 * s), rel=1e-12)
+    assert lp.eq8["tau"] > 3 * base.eq8["tau"]
+    # held at the operating point: the load's slope leaves the stiffness, the plant pole past the
+    # peak of the holding pressure (+1.97 1/s) becomes the spring's over the friction's damping
+    held = linearize(ServoParams(load_model="held_at_target"), th)
+    assert max(base.poles().real) > 1.5
+    slow = max(held.poles().real)
+    assert slow == pytest.approx(-P.ky / (P.Fc / P.v_smooth + P.By), rel=0.02)
+    assert held.eq8["tau"] == base.eq8["tau"]  # Eq. 8 holds the piston: the load does not enter
