@@ -12,5 +12,8 @@ True
 
 from __future__ import annotations
 
-MODEL_VERSION: int = 1
-"""Version of what the presets compute; 1 is the model of release 0.1.0."""
+MODEL_VERSION: int = 2
+"""Version of what the presets compute: 1 is the model of release 0.1.0; 2 adds the paper's
+uncapped curtain (``nozzle_area``), the series bore limit of the ``physical`` preset, the load
+models and the adiabatic chamber, Eq. 8 under the chamber in force, and step metrics that say
+whether a signal settled (CHANGELOG.md)."""

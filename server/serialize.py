@@ -4,7 +4,7 @@ Every export carries two versions (:func:`versions`): :data:`FORMAT_VERSION`, th
 export (bumped when a key or a column is renamed, moved or removed), and
 :data:`model.MODEL_VERSION`, what the model computes. JSON has them as top-level keys
 ``format_version`` and ``model_version``; CSV as a first comment line
-``# apu-servo format_version=1 model_version=1`` (``pandas.read_csv(..., comment="#")`` and
+``# apu-servo format_version=1 model_version=2`` (``pandas.read_csv(..., comment="#")`` and
 ``numpy.loadtxt`` skip it); a MAT file as the scalar variables ``format_version`` and
 ``model_version``.
 """
@@ -54,7 +54,7 @@ def stamped(payload: dict[str, Any]) -> dict[str, Any]:
 
 
 def csv_comment() -> str:
-    """The first line of every CSV export: ``# apu-servo format_version=1 model_version=1``."""
+    """The first line of every CSV export: ``# apu-servo format_version=1 model_version=2``."""
     return "# apu-servo " + " ".join(f"{k}={v}" for k, v in versions().items()) + "\n"
 
 
