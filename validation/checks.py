@@ -332,6 +332,7 @@ def paper_checks(
         *sweeps(sw),
         end_of_step(alt, bl),
         *held_load_rows(bl),
+        *chamber_rows(bl),
         NOT_CHECKED,
     ]
 
@@ -500,5 +501,37 @@ def held_load_rows(bl: Baseline) -> list[Check]:
             f"(angle-dependent load: {float(bl.run['theta'][-1]) / DEG:.1f} deg)",
             "+- 2 deg",
             verdict(abs(th - PAPER["target_deg"]) <= 2.0),
+        ),
+    ]
+
+
+def chamber_rows(bl: Baseline) -> list[Check]:
+    """Section 2 calls the chamber's process adiabatic, while Eq. 6 (and so Eq. 7) is isothermal:
+    the paper's 0.632 s under each reading, the fixed volume either way."""
+    if bl.adiabatic is None:
+        return []
+    t_iso, t_adi = ts(bl.run), ts(bl.adiabatic)
+    pub = PAPER["response_time"]
+
+    def close(t: float | None) -> bool:
+        return t is not None and abs(t - pub) <= RULE_REL * pub
+
+    ratio = (
+        "" if t_iso is None or t_adi is None else f"; isothermal / adiabatic = {t_iso / t_adi:.3f} (k = 1.4)"
+    )
+    return [
+        Check(
+            "chamber as Eq. 6 writes it: isothermal, fixed V (chamber = isothermal, the paper preset)",
+            f"{pub} s",
+            fmt(t_iso, 3, "s"),
+            f"+- {RULE_REL * 100:g} %",
+            verdict(close(t_iso)),
+        ),
+        Check(
+            "chamber as Section 2 words it: adiabatic, fixed V (chamber = adiabatic)",
+            f"{pub} s",
+            fmt(t_adi, 3, "s") + ratio,
+            f"+- {RULE_REL * 100:g} %",
+            verdict(close(t_adi)),
         ),
     ]

@@ -3,6 +3,7 @@ returns the figure's file name (and the data the report's checks and prose read)
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -147,6 +148,7 @@ class Baseline:
     alt_run: SimResult
     alt_long: SimResult
     held: SimResult | None = None
+    adiabatic: SimResult | None = None  # the fixed volume filled adiabatically (Section 2's words)
 
 
 def has_held_load() -> bool:
@@ -182,7 +184,10 @@ def baseline(plt: Any, base: ServoParams, alt: ServoParams, npt: int, fig_dir: P
     )
     name = save(fig, fig_dir / "baseline.png", layout=False)
     alt_long = run(alt, sc_ff.model_copy(update={"t_end": T_ALT_LONG}), npt)
-    return name, Baseline(base_run, alt_run, alt_long, held)
+    adiabatic = None
+    if "adiabatic" in typing.get_args(ServoParams.model_fields["chamber"].annotation):
+        adiabatic = run(ServoParams.with_values(base, chamber="adiabatic"), sc_ff, npt)
+    return name, Baseline(base_run, alt_run, alt_long, held, adiabatic)
 
 
 @dataclass

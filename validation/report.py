@@ -457,7 +457,34 @@ def _held_text(bl: Baseline) -> str:
         f"load: {fmt(ts(bl.run), 3, 's')}) and the plate ends at {th:.1f} deg after "
         f"{float(bl.held.t[-1]):g} s (angle-dependent: {float(bl.run['theta'][-1]) / DEG:.1f} deg). "
         "The held load is the reading that matches the paper's figures, whose openings reach 80 deg; "
-        "the response times of p2 do not depend on the reading in the fixed chamber."
+        "the response times of p2 do not depend on the reading in the fixed chamber. "
+        + _held_breakaway_text(bl)
+        + _chamber_text(bl)
+    )
+
+
+def _held_breakaway_text(bl: Baseline) -> str:
+    """The pressure at which the piston leaves its closed stop under a held load, computed."""
+    p = bl.run.params
+    f_held = float(load_force(PAPER["target_deg"] * DEG, p))
+    p_held = (p.p0 * p.A01 + p.preload + f_held + p.Fc) / p.A1 - p.p0
+    return (
+        "Under a held load the piston leaves its closed stop only once p2 A1 exceeds the preload, "
+        f"the held load F(80 deg) and the friction: ({p.preload:.2f} + {f_held:.1f} + {p.Fc:.2f}) N "
+        f"/ {p.A1 * 1e6:.1f} mm^2 = {p_held / 1e3:.1f} kPa gauge, where the angle-dependent load "
+        f"gives {(p.breakaway_pressure - p.p0) / 1e3:.1f} kPa gauge."
+    )
+
+
+def _chamber_text(bl: Baseline) -> str:
+    if bl.adiabatic is None:
+        return ""
+    return (
+        '\n\n**The chamber.** Section 2 says "the process is adiabatic", but Eq. 6 is isothermal '
+        "(W = p2 V / (R T2) at a fixed T2). Filled adiabatically at the same fixed volume "
+        f"(`chamber = adiabatic`, exponent k) p2 settles in {fmt(ts(bl.adiabatic), 3, 's')}, the "
+        f"isothermal {fmt(ts(bl.run), 3, 's')} divided by k = 1.4: the paper's 0.632 s is the "
+        "isothermal Eq. 6, which the paper preset keeps."
     )
 
 
