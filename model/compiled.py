@@ -81,6 +81,7 @@ from .hybrid import (
     STALL_TIME,
 )
 from .kinds import (
+    LAW_ACTUATOR_TEST,
     LAW_ANGLE_STEP,
     LAW_CURRENT_STEP,
     LAW_FEEDFORWARD_STEP,
@@ -455,6 +456,34 @@ def profile_value(t, P, times, values):
 
 
 @jit(inline="always")
+def profile_rate(t, P, times, values):
+    """Twin of :func:`model.system._profile_rate`: the profile's time derivative (scalar)."""
+    shape = int(P[I_PROF_SHAPE])
+    t0 = P[I_PROF_T0]
+    if shape == SHAPE_RAMP:
+        dur = P[I_PROF_DUR]
+        if dur > 0 and t0 <= t < t0 + dur:
+            return (P[I_PROF_END] - P[I_PROF_START]) / dur
+        return 0.0
+    if shape == SHAPE_SINE:
+        if t >= t0:
+            w = 2 * math.pi * P[I_PROF_FREQ]
+            return P[I_PROF_AMP] * w * math.cos(w * (t - t0))
+        return 0.0
+    n = times.shape[0]
+    if n < 2 or t < times[0] or t >= times[n - 1]:
+        return 0.0
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if times[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    return (values[hi] - values[lo]) / (times[hi] - times[lo])
+
+
+@jit(inline="always")
 def interp(x, xp, fp):
     """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held)."""
     n = xp.shape[0]
@@ -489,6 +518,8 @@ def law_value(t, P, times, values):
         return math.nan, (P[I_I0] if before else P[I_CURRENT])
     if law == LAW_PROFILE_CURRENT:
         return math.nan, profile_value(t, P, times, values)
+    if law == LAW_ACTUATOR_TEST:
+        return math.nan, 0.0  # p2 imposed (rhs_into): the current plays no part
     return profile_value(t, P, times, values), math.nan  # LAW_PROFILE_SETPOINT
 
 
@@ -528,7 +559,9 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     b = root_k(p2, P)
     net = q_in(p2, P, b) - q_out(p2, x1, P, b)
     chamber = P[I_CHAMBER]
-    if chamber == CHAMBER_ISOTHERMAL:
+    if int(P[I_LAW]) == LAW_ACTUATOR_TEST:
+        dp2 = profile_rate(t, P, times, values)
+    elif chamber == CHAMBER_ISOTHERMAL:
         dp2 = P[I_R] * P[I_T2] / P[I_V] * net
     elif chamber == CHAMBER_ADIABATIC:
         dp2 = P[I_K] * P[I_R] * P[I_T2] / P[I_V] * net

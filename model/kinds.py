@@ -13,7 +13,11 @@ instead of the kind's name or number:
     the law uses ``target``: the feed-forward current that holds it must exist (checked by
     :func:`model.system.make_context`) and is computed once per run;
 ``requires``
-    the scenario fields the kind cannot run without.
+    the scenario fields the kind cannot run without;
+``imposes_p2``
+    the law imposes the chamber pressure (the paper's actuator test, its Fig. 10): the chamber
+    state follows the profile exactly (dp2/dt is the profile's derivative, p2(0) its start), the
+    valve and the torque motor play no part and the current is 0.
 
 Each law is implemented twice, as everything on the compiled path: :func:`model.system.command`
 dispatches on ``Scenario.law`` to its function in ``model.system._LAWS``, and the compiled twin
@@ -32,9 +36,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Literal, get_args
 
-ScenarioKind = Literal["feedforward_step", "angle_step", "current_step", "profile"]
+ScenarioKind = Literal["feedforward_step", "angle_step", "current_step", "profile", "actuator_test"]
 ProfileShape = Literal["ramp", "sine", "table"]
-ProfileOf = Literal["current", "setpoint"]
+ProfileOf = Literal["current", "setpoint", "p2"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,7 @@ class Law:
     has_target: bool
     requires: tuple[str, ...]
     description: str
+    imposes_p2: bool = False
 
     @property
     def number(self) -> int:
@@ -80,6 +85,12 @@ LAWS: tuple[Law, ...] = (
         "profile_setpoint", "profile", "setpoint", True, True, False, ("profile",),
         "Closed loop, the setpoint follows the profile; the PID and feed-forward of angle_step.",
     ),
+    Law(
+        "actuator_test", "actuator_test", "p2", False, True, False, ("profile",),
+        "The paper's actuator test (Fig. 10): p2 imposed by a profile of p2 (ramp, sine or "
+        "table), the actuator, linkage and plate alone under the load; the current is 0.",
+        imposes_p2=True,
+    ),
 )  # fmt: skip
 
 
@@ -89,6 +100,7 @@ LAW_ANGLE_STEP = _NUMBERS["angle_step"]
 LAW_CURRENT_STEP = _NUMBERS["current_step"]
 LAW_PROFILE_CURRENT = _NUMBERS["profile_current"]
 LAW_PROFILE_SETPOINT = _NUMBERS["profile_setpoint"]
+LAW_ACTUATOR_TEST = _NUMBERS["actuator_test"]
 
 SHAPES: tuple[str, ...] = get_args(ProfileShape)
 SHAPE_RAMP = SHAPES.index("ramp")
@@ -108,8 +120,10 @@ def _check() -> None:
         )
     for kind in kinds:
         ofs = [law.of for law in LAWS if law.kind == kind]
-        if ofs != [None] and sorted(ofs) != sorted(get_args(ProfileOf)):  # type: ignore[type-var]
-            problems.append(f"{kind}: one law, or one per profile.of, not {ofs}")
+        if ofs != [None] and (
+            None in ofs or len(set(ofs)) != len(ofs) or not set(ofs) <= set(get_args(ProfileOf))
+        ):
+            problems.append(f"{kind}: one law, or one per profile.of it accepts, not {ofs}")
     if problems:
         raise RuntimeError("model.kinds: " + "; ".join(problems))
 
@@ -128,6 +142,9 @@ def law_for(kind: str, of: str | None = None) -> Law:
     for law in LAWS:
         if law.kind == kind and (law.of is None or law.of == of):
             return law
+    accepted = [law.of for law in LAWS if law.kind == kind and law.of is not None]
+    if accepted:
+        raise ValueError(f"kind = {kind!r} takes a profile of {' or '.join(accepted)}, not of = {of!r}")
     raise ValueError(
         f"kind = {kind!r} (of = {of!r}) has no law; allowed: {', '.join(get_args(ScenarioKind))}"
     )

@@ -30,6 +30,19 @@ SolverMethod = Literal["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"]
 COMPILED_METHOD = "Rodas4"  # the compiled path (model.compiled); the others are scipy's
 StartKind = Literal["unpressurised", "equilibrium"]
 I_MAX_LIMIT: float = field_meta(ServoParams, "i_max")["maximum"]  # A, a current profile's ceiling
+P2_MIN: float = field_meta(ServoParams, "p0")["minimum"]  # Pa, a p2 profile's floor (the lowest ambient)
+P2_MAX: float = field_meta(ServoParams, "p1")["maximum"]  # Pa, a p2 profile's ceiling (the highest supply)
+# per profile.of: the SI unit, the allowed range, its text, and the display (scale, unit)
+_PROFILE_UNITS: dict[str, tuple[str, tuple[float, float], str, tuple[float, str]]] = {
+    "current": ("A", (0.0, I_MAX_LIMIT), f"0 .. {I_MAX_LIMIT * 1e3:g} mA (the largest i_max)", (1e3, "mA")),
+    "setpoint": ("rad", (0.0, math.pi / 2), "0 .. 90 deg", (1.0 / DEG, "deg")),
+    "p2": (
+        "Pa",
+        (P2_MIN, P2_MAX),
+        f"{P2_MIN / 1e3:g} .. {P2_MAX / 1e3:g} kPa (absolute: the lowest p0 .. the highest p1)",
+        (1e-3, "kPa"),
+    ),
+}
 
 
 class Controller(_Physical):
@@ -88,12 +101,15 @@ class Solver(_Physical):
 
 
 class Profile(_Physical):
-    """An input profile: of the current (open loop) or of the angle setpoint (closed loop).
+    """An input profile: of the current (open loop), of the angle setpoint (closed loop), or of
+    the chamber pressure p2 (the ``actuator_test`` kind, p2 imposed).
 
     ``ramp``: from ``start`` to ``end`` between ``t0`` and ``t0 + duration``, flat outside.
     ``sine``: ``offset + amplitude sin(2 pi frequency (t - t0))``.
     ``table``: piecewise linear through (``times``, ``values``), flat outside.
-    Values are A (current) or rad (setpoint), or unit strings.
+    Values are A (current), rad (setpoint) or Pa absolute (p2), or unit strings (``"30 kPa
+    gauge"``). A p2 profile is continuous (a ramp needs a duration > 0): the chamber state
+    follows it by its derivative.
     """
 
     of: ProfileOf = "setpoint"
@@ -114,7 +130,7 @@ class Profile(_Physical):
         if not isinstance(data, dict):
             return data
         of = data.get("of", "setpoint")
-        unit = "A" if of == "current" else "rad"
+        unit = _PROFILE_UNITS.get(of, _PROFILE_UNITS["setpoint"])[0]
         out = dict(data)
         for key in ("start", "end", "offset", "amplitude"):
             if key in out:
@@ -132,8 +148,9 @@ class Profile(_Physical):
                 raise ValueError("profile.times and profile.values need the same, non-zero length")
             if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
                 raise ValueError("profile.times must increase")
-        lim = (0.0, I_MAX_LIMIT) if self.of == "current" else (0.0, math.pi / 2)
-        disp = f"0 .. {I_MAX_LIMIT * 1e3:g} mA (the largest i_max)" if self.of == "current" else "0 .. 90 deg"
+        _unit, lim, disp, shown = _PROFILE_UNITS[self.of]
+        if self.of == "p2" and self.shape == "ramp" and self.duration <= 0:
+            raise ValueError("profile.duration = 0: a p2 profile must be continuous (a ramp over a time > 0)")
         vals = {"start": self.start, "end": self.end}
         if self.shape == "sine":
             vals = {
@@ -142,7 +159,6 @@ class Profile(_Physical):
             }
         if self.shape == "table":
             vals = {f"values[{j}]": v for j, v in enumerate(self.values)}
-        shown = (1e3, "mA") if self.of == "current" else (1.0 / DEG, "deg")
         for name, v in vals.items():
             if not (math.isfinite(v) and lim[0] - 1e-12 <= v <= lim[1] + 1e-12):
                 raise ValueError(
@@ -208,6 +224,8 @@ class Scenario(_Physical):
                 what = f"allowed range {_range_text(meta)}" if meta else "an object"
                 raise ValueError(f"{self.kind} needs '{name}' ({what})")
         check_changes(self.changes)
+        if self.profile is not None and "profile" in required_fields(self.kind):
+            law_for(self.kind, self.profile.of)  # the kind takes a profile of this quantity
         return self
 
     @property

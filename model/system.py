@@ -185,6 +185,21 @@ def _profile_value(pr: Profile, t: Any) -> Any:
     return np.interp(t, pr.times, pr.values)
 
 
+def _profile_rate(pr: Profile, t: float) -> float:
+    """The time derivative of :func:`_profile_value` at one time (the right derivative at a
+    table's or a ramp's corner, 0 where the profile is flat)."""
+    if pr.shape == "ramp":
+        inside = pr.duration > 0 and pr.t0 <= t < pr.t0 + pr.duration
+        return (pr.end - pr.start) / pr.duration if inside else 0.0
+    if pr.shape == "sine":
+        w = 2 * math.pi * pr.frequency
+        return pr.amplitude * w * math.cos(w * (t - pr.t0)) if t >= pr.t0 else 0.0
+    j = int(np.searchsorted(pr.times, t, side="right")) - 1
+    if j < 0 or j >= len(pr.times) - 1:
+        return 0.0
+    return (pr.values[j + 1] - pr.values[j]) / (pr.times[j + 1] - pr.times[j])
+
+
 @lru_cache(maxsize=256)
 def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
     """The linkage-inverse and feed-forward tables of one parameter set, p2 at 0 mA, the stroke
@@ -260,12 +275,17 @@ def _law_profile_setpoint(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
     return _profile_value(ctx.sc.profile, t), np.full_like(t, np.nan)
 
 
+def _law_actuator_test(t: np.ndarray, ctx: Context) -> tuple[Any, Any]:
+    return np.full_like(t, np.nan), np.zeros_like(t)  # p2 imposed (rhs): the current plays no part
+
+
 _LAWS: dict[int, Callable[[np.ndarray, Context], tuple[Any, Any]]] = {
     kinds.LAW_FEEDFORWARD_STEP: _law_feedforward_step,
     kinds.LAW_ANGLE_STEP: _law_angle_step,
     kinds.LAW_CURRENT_STEP: _law_current_step,
     kinds.LAW_PROFILE_CURRENT: _law_profile_current,
     kinds.LAW_PROFILE_SETPOINT: _law_profile_setpoint,
+    kinds.LAW_ACTUATOR_TEST: _law_actuator_test,
 }
 if set(_LAWS) != set(range(len(kinds.LAWS))):
     raise RuntimeError("model.system._LAWS must implement every law of model.kinds.LAWS")
@@ -311,6 +331,7 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     :math:`\dot p_2 = \frac{k R T_2}{V}(Q_1 - Q_2)`, the gas temperature held at T2.
     Polytropic, growing volume (extension):
     :math:`\dot p_2 = \frac{n R T_2}{V + A_1 y}(Q_1 - Q_2) - \frac{n p_2 A_1 \dot y}{V + A_1 y}`.
+    Imposed (``actuator_test``): :math:`\dot p_2` is the profile's derivative.
     Piston: Eq. 9 (:func:`model.actuator.acceleration`), frozen on a stop.
     """
     p = ctx.p
@@ -319,7 +340,11 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     i_coil = ia if p.tau_tm > 0 else i_cmd
     x1 = gap(i_coil, p)
     net = q_in(p2, p) - q_out(p2, x1, p)
-    if p.chamber == "isothermal":
+    dp2: Any
+    if ctx.sc.law.imposes_p2:
+        assert ctx.sc.profile is not None
+        dp2 = _profile_rate(ctx.sc.profile, t)
+    elif p.chamber == "isothermal":
         dp2 = p.R * p.T2 / p.V * net
     elif p.chamber == "adiabatic":
         dp2 = p.k * p.R * p.T2 / p.V * net
@@ -360,8 +385,12 @@ def initial_mode(x: np.ndarray, ctx: Context) -> int:
 
 
 def initial_state(ctx: Context) -> np.ndarray:
-    """Unpressurised (p2 = p0, closed stop) or the static balance at the initial current."""
+    """Unpressurised (p2 = p0, closed stop) or the static balance at the initial current; p2
+    imposed (``actuator_test``): the profile's start, the piston on its closed stop."""
     p, sc = ctx.p, ctx.sc
+    if sc.law.imposes_p2:
+        assert sc.profile is not None
+        return np.array([float(_profile_value(sc.profile, 0.0)), 0.0, 0.0, 0.0, 0.0])
     if sc.start == "unpressurised":
         return np.array([p.p0, 0.0, 0.0, 0.0, sc.initial_current])
     p2 = float(static_pressure(gap(sc.initial_current, p), p))
