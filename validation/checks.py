@@ -9,7 +9,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from model import ServoParams
+from model import Scenario, ServoParams, simulate
+from model.actuator import holding_pressure
 from model.aero import load_force
 from model.sweeps import PAPER_STUDIES
 from model.torque_motor import gap
@@ -333,6 +334,7 @@ def paper_checks(
         end_of_step(alt, bl),
         *held_load_rows(bl),
         *chamber_rows(bl),
+        *actuator_test_rows(base),
         NOT_CHECKED,
     ]
 
@@ -533,5 +535,53 @@ def chamber_rows(bl: Baseline) -> list[Check]:
             fmt(t_adi, 3, "s") + ratio,
             f"+- {RULE_REL * 100:g} %",
             verdict(close(t_adi)),
+        ),
+    ]
+
+
+ACTUATOR_RAMP_S = 30.0  # s up from ambient to 90 kPa gauge, as long back down: slow against the plate
+
+
+def actuator_test_rows(base: ServoParams) -> list[Check]:
+    """The paper's actuator test as it runs it (its Fig. 10): p2 imposed (``actuator_test``), a
+    slow ramp up from ambient past the holding pressure's peak and back down; where the plate
+    moves, and how far the quasi-static run lies from the static curve, against "within 3 kPa"."""
+    prof = {
+        "of": "p2",
+        "shape": "table",
+        "times": [0.0, ACTUATOR_RAMP_S, 2 * ACTUATOR_RAMP_S],
+        "values": ["0 kPa gauge", "90 kPa gauge", "0 kPa gauge"],
+    }
+    r = simulate(base, Scenario(kind="actuator_test", profile=prof, t_end=2 * ACTUATOR_RAMP_S), n_points=6001)
+    ev = {e["event"]: e["t"] for e in reversed(r.events)}  # the first of each kind
+    p2g = (r["p2"] - base.p0) / 1e3
+    th = r["theta"]
+    leave, snap = (float(np.interp(ev[k], r.t, p2g)) for k in ("leaves closed stop", "open stop"))
+    back = float(np.interp(ev["leaves open stop"], r.t, p2g))
+    grid = np.linspace(0.0, base.theta_max, 9001)
+    th_peak = float(grid[int(np.argmax(holding_pressure(grid, base)))])
+    # the rising branch, below the peak where the plate starts to run away
+    moving = (r.t < ev["open stop"]) & (th > math.radians(1.0)) & (th < th_peak - math.radians(2.0))
+    off = float(np.max(np.abs(r["p2"][moving] - holding_pressure(th[moving], base)))) / 1e3
+    band = (r.t < ev["open stop"]) & (p2g >= 61.0) & (p2g <= 63.0)
+    swing = math.degrees(float(np.ptp(th[band]))) if np.any(band) else 0.0
+    return [
+        Check(
+            "actuator test (p2 ramped up, Fig. 10): the plate leaves its closed stop",
+            f"about {PAPER['breakaway_kpa']:g} kPa gauge",
+            f"{leave:.1f} kPa gauge; it snaps to the open stop at {snap:.1f} kPa gauge, past the "
+            f"peak, and leaves it on the way down at {back:.1f} kPa gauge",
+            f"+- {RULE_REL * 100:g} %",
+            verdict(abs(leave - PAPER["breakaway_kpa"]) <= RULE_REL * PAPER["breakaway_kpa"]),
+        ),
+        Check(
+            "actuator test: p2 against the opening, the ramp up against the static curve",
+            "within 3 kPa (the paper's model against its test)",
+            f"largest difference of p2 from the holding pressure on the rising branch {off:.2f} kPa "
+            f"(the friction band Fc/A1 = "
+            f"{base.Fc / base.A1 / 1e3:.2f} kPa); between 61 and 63 kPa gauge the plate moves "
+            f"{swing:.1f} deg",
+            "<= 3 kPa",
+            verdict(off <= 3.0),
         ),
     ]
