@@ -41,18 +41,21 @@ def friction_force(v: Real, p: ServoParams) -> Real:
 
     ``smooth`` (the paper preset): :math:`f = F_c \tanh(v / v_s)`.
     ``stribeck`` (extension): :math:`f = [F_c + (F_s - F_c) e^{-(v/v_{st})^2}] \tanh(v/v_s)`.
+    ``stick_slip`` (the physical preset): the same sliding law, and a piston that sticks: the
+    hybrid ``stuck`` mode (:mod:`model.hybrid`) holds it at rest while ``|F_net| <= F_s``, so the
+    smoothed sign acts only while sliding, outside the stick band ``|v| < 3 v_s``.
     The viscous part is By*v, kept separately as in Eq. 9.
     """
     v = np.asarray(v, dtype=float)
     sgn = np.tanh(v / p.v_smooth)
-    if p.friction == "stribeck":
+    if p.friction != "smooth":
         return (p.Fc + (p.Fs - p.Fc) * np.exp(-((v / p.v_stribeck) ** 2))) * sgn
     return p.Fc * sgn
 
 
 def static_friction(p: ServoParams) -> float:
     """The force (N) needed to start the piston from rest."""
-    return float(p.Fs if p.friction == "stribeck" else p.Fc)
+    return float(p.Fc if p.friction == "smooth" else p.Fs)
 
 
 def acceleration(

@@ -65,8 +65,10 @@ from .flow import P_FLOOR, PR_LAMINAR
 from .hybrid import (
     EV_COEF,
     EV_DIR,
+    EV_HALT,
     EV_IMPACT,
     EV_MODE,
+    EV_STICKING,
     EV_TO,
     EVENT_NAMES,
     EVENT_TOL,
@@ -75,10 +77,13 @@ from .hybrid import (
     LOW,  # noqa: F401
     MAX_SEGMENTS,
     MAX_STALLS,
+    MODE_KICK,
     MODE_MOVES,
     MODE_REST,
+    MODE_STICKING,
     REST,
     STALL_TIME,
+    STICK_BAND,
 )
 from .kinds import (
     LAW_ACTUATOR_TEST,
@@ -174,6 +179,13 @@ class SlotTable:
 
 # the values of P[I_CHAMBER]: the compiled path's own numbering of model.params.CHAMBERS
 CHAMBER_ISOTHERMAL, CHAMBER_POLYTROPIC, CHAMBER_ADIABATIC = 0.0, 1.0, 2.0
+# the values of P[I_FRICTION]: the Stribeck sliding law from 1 on, the sticking modes from 2 on
+FRICTION_SMOOTH, FRICTION_STRIBECK, FRICTION_STICK_SLIP = 0.0, 1.0, 2.0
+_FRICTION_NUMBER = {
+    "smooth": FRICTION_SMOOTH,
+    "stribeck": FRICTION_STRIBECK,
+    "stick_slip": FRICTION_STICK_SLIP,
+}
 _CHAMBER_NUMBER = {
     "isothermal": CHAMBER_ISOTHERMAL,
     "polytropic": CHAMBER_POLYTROPIC,
@@ -220,7 +232,7 @@ I_MY = _T.field("my")
 I_KY = _T.field("ky")
 I_PRELOAD = _T.field("preload")
 I_BY = _T.field("By")
-I_STRIBECK = _T.field("friction", _flag("stribeck"))
+I_FRICTION = _T.field("friction", lambda v: _FRICTION_NUMBER[v])  # smooth 0, stribeck 1, stick_slip 2
 I_FC = _T.field("Fc")
 I_FS = _T.field("Fs")
 I_VST = _T.field("v_stribeck")
@@ -427,7 +439,7 @@ def drive_force(p2, y, theta, P):
 def friction_force(v, P):
     """Twin of :func:`model.actuator.friction_force`."""
     sgn = math.tanh(v / P[I_VSM])
-    if P[I_STRIBECK] > 0.5:
+    if P[I_FRICTION] > 0.5:  # stribeck, stick_slip
         return (P[I_FC] + (P[I_FS] - P[I_FC]) * math.exp(-((v / P[I_VST]) ** 2))) * sgn
     return P[I_FC] * sgn
 
@@ -617,14 +629,24 @@ def guard(ev, x, P, th_grid, y_grid):
     g = c[0] * x[1]
     if c[1] != 0.0:
         g += c[1] * net_drive(x, P, th_grid, y_grid)
+    if c[4] != 0.0:
+        g += c[4] * x[2] + c[5] * STICK_BAND * P[I_VSM]
     return g + c[2] * P[I_STROKE] + c[3] * P[I_FSTATIC]
+
+
+@jit(inline="always")
+def watched(ev, mode, P):
+    """Twin of :func:`model.system.watched`: whether event ``ev`` is watched in ``mode``."""
+    return EV_MODE[ev] == mode and (P[I_FRICTION] > 1.5 or not EV_STICKING[ev])
 
 
 @jit()
 def initial_mode(x, P, th_grid, y_grid):
     """Twin of :func:`model.system.initial_mode`: the mode of a piston at rest at x."""
     for m in range(MODE_MOVES.shape[0]):
-        if MODE_MOVES[m] or MODE_REST[m, 0] * x[1] + MODE_REST[m, 1] * P[I_STROKE] > 0.0:
+        if MODE_MOVES[m] or (MODE_STICKING[m] and P[I_FRICTION] < 1.5):
+            continue
+        if MODE_REST[m, 0] * x[1] + MODE_REST[m, 1] * P[I_STROKE] > 0.0:
             continue
         held = True
         for ev in range(EV_MODE.shape[0]):
@@ -633,6 +655,15 @@ def initial_mode(x, P, th_grid, y_grid):
         if held:
             return m
     return FREE
+
+
+@jit(inline="always")
+def enter(mode, x, P, th_grid, y_grid):
+    """Twin of :func:`model.system.enter`: the reset on entering ``mode`` (in place)."""
+    if MODE_KICK[mode] and P[I_FRICTION] > 1.5:
+        band = STICK_BAND * P[I_VSM]
+        if abs(x[2]) < band:
+            x[2] = band if net_drive(x, P, th_grid, y_grid) >= 0.0 else -band
 
 
 @jit(inline="always")
@@ -652,7 +683,7 @@ def derive_into(P):
     P[I_KINV] = 1.0 / P[I_K]
     P[I_P1K] = P[I_P1] ** P[I_KINV]
     P[I_P0K] = P[I_P0] ** P[I_KINV]
-    P[I_FSTATIC] = P[I_FS] if P[I_STRIBECK] > 0.5 else P[I_FC]
+    P[I_FSTATIC] = P[I_FS] if P[I_FRICTION] > 0.5 else P[I_FC]  # stribeck, stick_slip: Fs
     # the held load: a run slot's target (pack fills it, then derives again), computed once per
     # run and again after a change of the load fit (_apply_changes), never per step
     P[I_FTARGET] = load_force(P[I_TARGET], P)
@@ -814,7 +845,7 @@ def _first_event(t, h, J, S, x, P, PW, CH, th_grid, y_grid, W):
     hit_t = math.inf
     hit = -1
     for ev in range(EV_MODE.shape[0]):
-        if EV_MODE[ev] != mode:
+        if not watched(ev, mode, P):
             continue
         g0 = guard(ev, x, params_at(t, S[S_TSEG], P, CH, PW), th_grid, y_grid)
         g1 = guard(ev, W[XN], params_at(t + h, S[S_TSEG], P, CH, PW), th_grid, y_grid)
@@ -857,7 +888,10 @@ def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_ki
     if not math.isnan(EV_IMPACT[ev]):  # an inelastic impact
         xe[1] = EV_IMPACT[ev] * P[I_STROKE]
         xe[2] = 0.0
+    if EV_HALT[ev]:  # the piston stops where it is (it sticks, or turns)
+        xe[2] = 0.0
     J[J_MODE] = EV_TO[ev] if EV_TO[ev] != REST else initial_mode(xe, P, th_grid, y_grid)
+    enter(J[J_MODE], xe, P, th_grid, y_grid)
     nev = J[J_NEV]
     if nev < ev_t.shape[0]:
         ev_t[nev] = hit_t

@@ -4,8 +4,12 @@ The whole-system linearisation perturbs the right-hand side of :mod:`model.syste
 equilibrium at opening ``theta`` (off the stops, so the mechanics are free), with the coil current
 as the input. States [p2, y, v] (plus the armature current with the lag on); outputs theta and p2.
 The smooth friction linearises to a viscous term ``Fc / v_smooth`` (1650 N s/m at the defaults),
-the source of the fast pole near -5e3 1/s; a friction law with a stuck mode would be linearised on
-its sliding branch (the piston moves in a small-signal response about a free equilibrium).
+the source of the fast pole near -5e3 1/s. The friction that sticks (``stick_slip``, the physical
+preset's) is linearised on its sliding branch: the free mode's right-hand side, the smoothed
+Coulomb-Stribeck law, whose slope at rest is ``Fs / v_smooth`` (24000 N s/m in the physical
+preset). The stuck mode has no small-signal response (the plate does not move until the net force
+passes Fs), so the linear model describes a piston that slides, a small-signal response about a
+free equilibrium; it does not describe the dead band of +-Fs that a stuck plate shows.
 
 Under the options in force: the chamber (isothermal, adiabatic, polytropic with the volume grown
 to ``V + A1 y``) and the nozzle law enter through :func:`model.system.rhs`; the load model too, the

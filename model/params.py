@@ -365,10 +365,13 @@ class ServoParams(_Physical):
         95.264, "N", "N", 0.0, 5000.0, "Spring preload ky*y0, Table 1.", group="Piston and spring"
     )
     By: float = _q(2.0, "N s/m", "N s/m", 0.0, 1e4, "Viscous damping, Table 1.", group="Piston and spring")
-    friction: Literal["smooth", "stribeck"] = Field(
+    friction: Literal["smooth", "stribeck", "stick_slip"] = Field(
         "smooth",
         description="'smooth': Coulomb friction Fc*tanh(v/v_smooth). 'stribeck': extension, "
-        "Coulomb + Stribeck peak Fs decaying with v_stribeck, smoothed the same way.",
+        "Coulomb + Stribeck peak Fs decaying with v_stribeck, smoothed the same way. "
+        "'stick_slip': the Stribeck law while sliding and a piston that sticks: held at rest "
+        "mid-stroke (a hybrid mode) while the net force stays within Fs, entered where the "
+        "speed falls below 3 v_smooth.",
         json_schema_extra={"group": "Piston and spring"},
     )
     Fc: float = _q(
@@ -541,7 +544,7 @@ class ServoParams(_Physical):
         """
         from .aero import load_force
 
-        f_static = self.Fs if self.friction == "stribeck" else self.Fc
+        f_static = self.Fc if self.friction == "smooth" else self.Fs
         return (self.p0 * self.A01 + self.preload + float(load_force(0.0, self)) + f_static) / self.A1
 
     @property
@@ -559,7 +562,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "physical": {
         "nozzle_area": "bore_limited",
         "chamber": "polytropic",
-        "friction": "stribeck",
+        "friction": "stick_slip",
+        "v_smooth": 5e-4,
         "tau_tm": 0.005,
     },
 }
@@ -568,7 +572,8 @@ PRESET_DESCRIPTIONS: dict[str, str] = {
     "paper": "The paper's model (Eq. 3's uncapped curtain area, isothermal fixed 50 mL chamber, "
     "static torque motor, smooth Coulomb friction), calibrated to its 0.632 s baseline.",
     "physical": "Extensions on: nozzle vent limited by its bore, chamber volume grows with the "
-    "stroke (polytropic, exponent 1.4, temperature held), Stribeck friction (12 N breakaway), "
+    "stroke (polytropic, exponent 1.4, temperature held), Stribeck friction that sticks (12 N "
+    "breakaway, a hybrid stuck mode, the sign smoothed over 0.5 mm/s while sliding), "
     "5 ms armature lag.",
 }
 

@@ -62,6 +62,7 @@ from .hybrid import (
     MODES,
     REST,
     STALL_TIME,
+    STICK_BAND,
     events_of,
 )
 from .inputs import SCENARIO_INPUTS, Change, Schedule, schedule
@@ -370,14 +371,38 @@ def guard(ev: int, x: np.ndarray, ctx: Context) -> float:
     g = e.y * float(x[1])
     if e.net != 0.0:
         g += e.net * net_drive(x, ctx)
+    if e.v != 0.0:
+        g += e.v * float(x[2]) + e.band * STICK_BAND * ctx.p.v_smooth
     return g + e.stroke * ctx.stroke + e.fstatic * ctx.f_static
+
+
+def sticks(ctx: Context) -> bool:
+    """Whether the friction sticks (the ``sticking`` modes and events of :mod:`model.hybrid`)."""
+    return ctx.p.friction == "stick_slip"
+
+
+def watched(ctx: Context, mode: int) -> tuple[int, ...]:
+    """The rows of :data:`model.hybrid.EVENTS` watched in ``mode`` under this run's friction."""
+    return tuple(ev for ev in events_of(mode) if sticks(ctx) or not EVENTS[ev].sticking)
+
+
+def enter(mode: int, x: np.ndarray, ctx: Context) -> None:
+    """The reset on entering ``mode`` at an event (in place): under a friction that sticks, a
+    ``kick`` mode starts a piston slower than the stick band at the band's edge, in the direction
+    of its net force (:mod:`model.hybrid`)."""
+    if MODES[mode].kick and sticks(ctx):
+        band = STICK_BAND * ctx.p.v_smooth
+        if abs(float(x[2])) < band:
+            x[2] = band if net_drive(x, ctx) >= 0.0 else -band
 
 
 def initial_mode(x: np.ndarray, ctx: Context) -> int:
     """The mode of a piston at rest at state x: the first mode of :data:`model.hybrid.MODES` that
     holds it (its rest condition true, none of its events due), else ``FREE``."""
     for m, mode in enumerate(MODES):
-        if mode.moves or mode.rest_y * float(x[1]) + mode.rest_stroke * ctx.stroke > 0.0:
+        if mode.moves or (mode.sticking and not sticks(ctx)):
+            continue
+        if mode.rest_y * float(x[1]) + mode.rest_stroke * ctx.stroke > 0.0:
             continue
         if all(guard(ev, x, ctx) <= 0.0 for ev in events_of(m)):
             return m
@@ -402,7 +427,7 @@ def _events(at: Callable[[float], Context], mode: int) -> list[Callable[..., flo
     """scipy event functions for the events watched in ``mode`` (terminal, with their direction);
     ``at(t)`` is the context at time t."""
     out = []
-    for ev in events_of(mode):
+    for ev in watched(at(0.0), mode):
 
         def g(t: float, x: np.ndarray, _ev: int = ev) -> float:
             return guard(_ev, x, at(t))
@@ -617,8 +642,11 @@ class ScipyRun:
         if not math.isnan(e.impact):  # an inelastic impact
             xe[1] = e.impact * self.ctx.stroke
             xe[2] = 0.0
+        if e.halt:  # the piston stops where it is (it sticks, or turns)
+            xe[2] = 0.0
         self._events.append({"t": te, "event": e.name})
         self.mode = e.to if e.to != REST else initial_mode(xe, self._ctx(te))
+        enter(self.mode, xe, self._ctx(te))
         self.t, self.x = te, xe
         if self._breaks and self._breaks[0] == te:  # a change's time event at the same instant
             self._t_seg = self._breaks.pop(0)

@@ -11,6 +11,7 @@ from model import compiled as C
 from model.actuator import acceleration, drive_force, friction_force, spring_force
 from model.aero import load_force
 from model.flow import area_curtain, critical_ratio, flow_function, orifice_flow, q_in, q_out, static_pressure
+from model.hybrid import MODES
 from model.linkage import dy_dtheta
 from model.system import command, make_context, rhs
 from model.torque_motor import gap
@@ -96,6 +97,12 @@ SCENARIOS = [
             "values": ["50 deg", "70 deg", "65 deg"],
         },
     ),
+    Scenario(
+        kind="actuator_test",
+        profile={"of": "p2", "shape": "table", "times": [0, 1, 2], "values": [101325.0, 160e3, 130e3]},
+    ),
+    Scenario(kind="actuator_test", profile={"of": "p2", "shape": "sine", "offset": 140e3, "amplitude": 2e4}),
+    Scenario(kind="actuator_test", profile={"of": "p2", "shape": "ramp", "start": 101325.0, "end": 170e3}),
 ]
 
 
@@ -109,7 +116,7 @@ def test_rhs_and_command_twins(p, sc):
         x = np.array([rng.uniform(p.p0, p.p1), rng.uniform(0, ctx.stroke), rng.uniform(-0.2, 0.2), 0.0, 0.02])
         x[3] = rng.uniform(-0.1, 0.1)
         t = rng.uniform(0, 3)
-        for mode in (C.FREE, C.LOW, C.HIGH):
+        for mode in range(len(MODES)):
             C.rhs_into(t, x, mode, P, ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out)
             want = rhs(t, x, ctx, mode)
             np.testing.assert_allclose(out, want, rtol=1e-9, atol=1e-12)
@@ -121,8 +128,16 @@ def test_rhs_and_command_twins(p, sc):
         assert (math.isnan(sp) and np.isnan(wsp)) or sp == pytest.approx(float(wsp), rel=1e-12)
 
 
+TIGHT_ATOL = {"p2": 1e-3, "y": 1e-10, "v": 1e-9, "xi": 1e-9, "i": 1e-10}  # 1000x below the defaults
+
+
 def _reference(p, sc, method="Radau"):
-    solver = sc.solver.model_copy(update={"method": method, "rtol": 1e-10})
+    update: dict = {"method": method, "rtol": 1e-10}
+    if p.friction == "stick_slip":
+        # a chain of stick-slip events carries the tolerances along: the reference needs the
+        # absolute ones tight too (LSODA at its default atol is 80 Pa off the converged run)
+        update["atol"] = TIGHT_ATOL
+    solver = sc.solver.model_copy(update=update)
     return simulate(p, sc.model_copy(update={"solver": solver}))
 
 
@@ -327,7 +342,7 @@ def test_option_twins(p, sc):
     for _ in range(30):
         x = np.array([rng.uniform(p.p0, p.p1), rng.uniform(0, ctx.stroke), rng.uniform(-0.2, 0.2), 0.0, 0.02])
         t = rng.uniform(0, 3)
-        for mode in (C.FREE, C.LOW, C.HIGH):
+        for mode in range(len(MODES)):
             C.rhs_into(t, x, mode, P, ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, out)
             np.testing.assert_allclose(out, rhs(t, x, ctx, mode), rtol=1e-9, atol=1e-12)
         for ev in range(len(EVENTS)):

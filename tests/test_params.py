@@ -67,7 +67,7 @@ def test_frozen_and_presets():
     with pytest.raises(ValidationError):
         p.d1 = 1.0  # type: ignore[misc]
     phys = ServoParams.preset("physical")
-    assert phys.chamber == "polytropic" and phys.friction == "stribeck" and phys.tau_tm > 0
+    assert phys.chamber == "polytropic" and phys.friction == "stick_slip" and phys.tau_tm > 0
     assert ServoParams.preset("paper") == ServoParams()
     with pytest.raises(ValueError, match="preset"):
         ServoParams.preset("nope")

@@ -126,4 +126,7 @@ def test_temperature_matters_little():
 def test_physical_preset_is_several_times_slower():
     phys = simulate(ServoParams.preset("physical"), Scenario(kind="feedforward_step", t_end=8.0))
     paper = simulate(P, Scenario(kind="feedforward_step", t_end=8.0))
-    assert phys.metrics["p2"].settling_time_2pct > 2.5 * paper.metrics["p2"].settling_time_2pct
+    # the physical preset's plate moves by stick-slip (its friction sticks): each slip pumps the
+    # growing chamber, so its p2 ripples and does not settle; its opening settles, much later
+    assert phys.metrics["p2"].settling_time_2pct is None
+    assert phys.metrics["theta"].settling_time_2pct > 2.5 * paper.metrics["p2"].settling_time_2pct
