@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -566,6 +567,7 @@ def actuator_test_rows(base: ServoParams) -> list[Check]:
     band = (r.t < ev["open stop"]) & (p2g >= 61.0) & (p2g <= 63.0)
     swing = math.degrees(float(np.ptp(th[band]))) if np.any(band) else 0.0
     return [
+        *_hysteresis_rows(prof),
         Check(
             "actuator test (p2 ramped up, Fig. 10): the plate leaves its closed stop",
             f"about {PAPER['breakaway_kpa']:g} kPa gauge",
@@ -584,4 +586,31 @@ def actuator_test_rows(base: ServoParams) -> list[Check]:
             "<= 3 kPa",
             verdict(off <= 3.0),
         ),
+    ]
+
+
+def _hysteresis_rows(prof: dict[str, Any]) -> list[Check]:
+    """The same ramp under the ``physical`` preset's sticking friction: the opening curves up and
+    down differ; the widest gap in p2 at one opening, against 2 Fs/A1."""
+    phys = ServoParams.preset("physical")
+    if phys.friction != "stick_slip":
+        return []
+    r = simulate(phys, Scenario(kind="actuator_test", profile=prof, t_end=2 * ACTUATOR_RAMP_S), n_points=6001)
+    th, p2 = r["theta"], r["p2"]
+    off = p2 - holding_pressure(th, phys)  # the net force over A1: p2 is imposed
+    ev = {e["event"]: e["t"] for e in reversed(r.events)}  # the first of each kind
+    mid = (th > math.radians(5.0)) & (th < math.radians(60.0))  # below the peak, off the stops
+    up = mid & (r.t < ev["open stop"])
+    down = mid & (r.t > ev["leaves open stop"] + 1.5)  # after the drop from the open stop rebounds
+    width = (float(off[up].max()) - float(off[down].min())) / 1e3 if up.any() and down.any() else math.nan
+    expect = 2 * phys.Fs / phys.A1 / 1e3
+    return [
+        Check(
+            "physical preset (stick_slip): the actuator test's hysteresis, up against down",
+            "none published (the paper's friction is not given)",
+            f"p2 leads the holding curve opening and lags it closing: the two lie up to {width:.2f} kPa "
+            f"apart; 2 Fs/A1 = {expect:.2f} kPa",
+            "2 Fs/A1 +- 5 %",
+            verdict(abs(width - expect) <= RULE_REL * expect),
+        )
     ]
