@@ -485,14 +485,22 @@ def profile_rate(t, P, times, values):
     n = times.shape[0]
     if n < 2 or t < times[0] or t >= times[n - 1]:
         return 0.0
-    lo, hi = 0, n - 1
+    lo = bracket(t, times)
+    return (values[lo + 1] - values[lo]) / (times[lo + 1] - times[lo])
+
+
+@jit(inline="always")
+def bracket(x, xp):
+    """The ``lo`` of the segment ``xp[lo] <= x < xp[lo + 1]`` of an increasing ``xp`` (binary
+    search), for ``xp[0] <= x < xp[-1]``: the one search of :func:`interp` and the profile slope."""
+    lo, hi = 0, xp.shape[0] - 1
     while hi - lo > 1:
         mid = (lo + hi) >> 1
-        if times[mid] <= t:
+        if xp[mid] <= x:
             lo = mid
         else:
             hi = mid
-    return (values[hi] - values[lo]) / (times[hi] - times[lo])
+    return lo
 
 
 @jit(inline="always")
@@ -503,13 +511,8 @@ def interp(x, xp, fp):
         return fp[0]
     if x >= xp[n - 1]:
         return fp[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if xp[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
+    lo = bracket(x, xp)
+    hi = lo + 1
     dx = xp[hi] - xp[lo]
     if dx == 0.0:
         return fp[lo]
