@@ -22,6 +22,7 @@ import uvicorn
 from fastapi.testclient import TestClient
 
 from server.app import create_app
+from server.serving import uvicorn_config
 from server.settings import Settings
 
 # starlette's TestClient sends "Host: testserver": the tests' servers answer it too (the loopback
@@ -47,14 +48,15 @@ def client(settings: Settings) -> Iterator[TestClient]:
 
 
 class ThreadServer:
-    """uvicorn serving an app in a thread, on a socket bound to a free loopback port."""
+    """The app served in a thread as ``apu-servo serve`` serves it (``server.serving``: the same
+    protocol and connection limits, from the app's settings), on a free loopback port."""
 
     def __init__(self, app: Any) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(("127.0.0.1", 0))
         self.port = self.sock.getsockname()[1]
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
+        self.server = uvicorn.Server(uvicorn_config(app.state.settings, app, log_level="warning"))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
 
     @property

@@ -190,8 +190,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
 
 
 def cmd_serve(args: argparse.Namespace) -> None:
-    import uvicorn
-
+    from .serving import serve
     from .settings import Settings
 
     s = Settings()
@@ -202,9 +201,7 @@ def cmd_serve(args: argparse.Namespace) -> None:
         f"apu-servo dashboard at http://{'localhost' if host in ('127.0.0.1', '0.0.0.0') else host}:{port}/",
         flush=True,
     )
-    uvicorn.run(
-        "server.app:create_app", factory=True, host=host, port=port, workers=1, log_level=args.log_level
-    )
+    serve(s.model_copy(update={"host": host, "port": port}), log_level=args.log_level)
 
 
 def _common(sp: argparse.ArgumentParser) -> None:

@@ -68,6 +68,23 @@ class Settings(BaseSettings):
     max_ws_message_bytes: int = Field(16_384, gt=0, description="Largest websocket message.")
     max_ws_messages_per_s: float = Field(100.0, gt=0, description="Websocket messages per second per client.")
     max_streams_per_client: int = Field(4, gt=0, description="Open SSE streams per client address.")
+    # connection-level limits (server/serving.py): answered before a request reaches the app
+    max_header_bytes: int = Field(
+        32_768, ge=1024, description="Largest request head (request line and headers, bytes); past it: 431."
+    )
+    max_headers: int = Field(100, ge=1, description="Most header fields in one request; past it: 431.")
+    header_timeout: float = Field(
+        10.0, gt=0, description="Time for a request head to arrive, from its first byte (s); past it: 408."
+    )
+    body_timeout: float = Field(
+        10.0, gt=0, description="Longest pause between bytes of a request body (s); past it: 408."
+    )
+    max_connections: int = Field(
+        500,
+        ge=1,
+        description="Open connections (HTTP and websocket) at once; past it a new one gets 503 and is "
+        "closed. Keep it below the process's file-descriptor limit (ulimit -n).",
+    )
 
     @property
     def job_db_path(self) -> Path:
