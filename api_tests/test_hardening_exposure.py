@@ -91,6 +91,61 @@ def test_websockets_refuse_a_foreign_origin(scene_server, origin: str) -> None:
         assert info.value.response.status_code == 403, (path, origin)
 
 
+@pytest.mark.parametrize("origin", FOREIGN)
+def test_viser_s_own_port_refuses_a_foreign_origin(scene_server, origin: str) -> None:
+    """A page of another site connecting to viser's port directly (bypassing the relay): 403."""
+    _srv, app = scene_server
+    url = f"ws://127.0.0.1:{app.state.viser_port}/"
+    with pytest.raises(InvalidStatus) as info:
+        connect(url, origin=origin, subprotocols=[viser_subprotocol()], open_timeout=30)  # type: ignore[arg-type,list-item]
+    assert info.value.response.status_code == 403, origin
+    # a rebound name with its Origin equal to its Host: refused too
+    port = app.state.viser_port
+    assert " 403 " in _upgrade(port, "/", f"evil.example:{port}", f"http://evil.example:{port}")
+
+
+def test_viser_s_own_port_serves_the_relay_and_its_own_page(scene_server) -> None:
+    """No Origin (the relay's upstream connection) and viser's own origin on loopback connect."""
+    _srv, app = scene_server
+    port = app.state.viser_port
+    for origin in (None, f"http://127.0.0.1:{port}"):
+        with connect(
+            f"ws://127.0.0.1:{port}/", origin=origin, subprotocols=[viser_subprotocol()], open_timeout=30
+        ) as ws:  # type: ignore[arg-type,list-item]
+            assert len(ws.recv(timeout=30)) > 0
+    assert httpx.get(f"http://127.0.0.1:{port}/", timeout=30).status_code == 200  # viser's page, as before
+
+
+def test_the_viser_origin_patch_fits_the_installed_viser() -> None:
+    """Fails loudly when viser changes: the patch (server/viser_origin.py) is written for one
+    version and one call in viser's module; re-check both before moving the pin."""
+    import inspect
+
+    import viser
+    import viser.infra._infra as infra
+
+    from server.scene import VISER_VERSION
+    from server.viser_origin import ViserChanged, guard, guarded
+
+    assert viser.__version__ == VISER_VERSION, (
+        f"viser {viser.__version__} is installed; server/viser_origin.py patches viser {VISER_VERSION}"
+    )
+    source = inspect.getsource(infra)
+    assert "websockets.asyncio.server.serve(" in source and "process_request=" in source, (
+        "viser no longer calls websockets.asyncio.server.serve(process_request=...): the Origin patch "
+        "of its port would do nothing"
+    )
+    guard(Settings())
+    assert guarded()
+    real = viser.__version__
+    try:
+        viser.__version__ = "0.0.0"
+        with pytest.raises(ViserChanged):
+            guard(Settings())
+    finally:
+        viser.__version__ = real
+
+
 def _upgrade(port: int, path: str, host: str, origin: str | None) -> str:
     """A websocket handshake on a raw socket with the Host and Origin given; the status line back."""
     lines = [

@@ -46,6 +46,7 @@ from fastapi.responses import FileResponse, RedirectResponse, Response
 from .deps import origin_allowed
 from .scene import RUN_NOT_CACHED, RunCache, RunNotCached
 from .settings import Settings
+from .viser_origin import guard as guard_viser_origin
 
 ASSETS = (Path(__file__).resolve().parent.parent / "frontend_assets").resolve()
 SESSION_COOKIE = "apu_scene"
@@ -303,6 +304,7 @@ def running(app: FastAPI, settings: Settings) -> Iterator[None]:
 
     from .scene import SceneHub
 
+    guard_viser_origin(settings)  # viser's own port refuses foreign Origins too (server/viser_origin.py)
     server = viser.ViserServer(host="127.0.0.1", port=settings.viser_port, verbose=False)
     try:
         got = server.get_port()
