@@ -73,6 +73,9 @@ class Tally:
 
     def http(self, raw: bytes) -> None:
         """Count one raw HTTP answer (or a close when ``raw`` is empty)."""
+        if raw == HELD:
+            self.answers["held"] += 1
+            return
         if not raw.startswith(b"HTTP/1."):
             self.answers["closed"] += 1
             return
@@ -93,9 +96,12 @@ class Tally:
 async def _raw(data: bytes | list[bytes], pause: float = 0.0, timeout: float = 20.0) -> bytes:
     """Send ``data`` (pieces with a pause between) on a new connection; what comes back until close."""
     out = b""
-    with contextlib.suppress(OSError, asyncio.TimeoutError):
+    try:
         reader, writer = await asyncio.wait_for(asyncio.open_connection(HOST, _port), timeout)
-        try:
+    except (OSError, TimeoutError):
+        return out
+    try:
+        with contextlib.suppress(OSError):
             for piece in data if isinstance(data, list) else [data]:
                 writer.write(piece)
                 await writer.drain()
@@ -104,12 +110,15 @@ async def _raw(data: bytes | list[bytes], pause: float = 0.0, timeout: float = 2
             async with asyncio.timeout(timeout):
                 while chunk := await reader.read(65536):
                     out += chunk
-        finally:
-            writer.close()
+    except TimeoutError:
+        return HELD  # still open when the client stopped waiting
+    finally:
+        writer.close()
     return out
 
 
 _port = 0  # the server's, set by main
+HELD = b"(held)"  # what _raw returns for a connection the server still held when the client gave up
 
 
 def _until(end: float) -> bool:
@@ -238,14 +247,11 @@ async def flood(end: float, t: Tally, most: int = 1500) -> None:
     async def answer(reader: asyncio.StreamReader) -> bytes:
         with contextlib.suppress(asyncio.TimeoutError, OSError):
             return await asyncio.wait_for(reader.read(65536), 0.5)
-        return b"(held)"
+        return HELD
 
     try:
         for got in await asyncio.gather(*(answer(r) for r, _ in conns)):
-            if got == b"(held)":
-                t.answers["held"] += 1
-            else:
-                t.http(got)
+            t.http(got)
         await asyncio.sleep(max(end - time.monotonic(), 0))
     finally:
         for _, w in conns:
@@ -279,7 +285,7 @@ async def ws_frames(end: float, t: Tally, n: int = 6) -> None:
                         while True:
                             msg = json.loads(await asyncio.wait_for(ws.recv(), 0.001))
                             if msg.get("type") == "error":
-                                t.answers["error " + str(msg.get("code") or msg.get("type"))] += 1
+                                t.answers["error " + msg["detail"][0]["type"]] += 1
                 await ws.recv()
         except websockets.ConnectionClosed as exc:
             t.answers[f"close {exc.rcvd.code if exc.rcvd else 'none'}"] += 1
@@ -343,6 +349,15 @@ async def run_attack(url: str, name: str) -> dict[str, Any]:
     }
 
 
+async def _warm_live(url: str) -> None:
+    """One live session's first states: its one-off start-up cost is not an attack's."""
+    import websockets
+
+    async with websockets.connect(url.replace("http", "ws", 1) + "/api/live", open_timeout=60) as ws:
+        for _ in range(10):
+            await asyncio.wait_for(ws.recv(), 60)
+
+
 @contextlib.contextmanager
 def local_server(**env: str) -> Iterator[str]:
     """``apu-servo serve`` on a free loopback port with its own data folder; stopped by its PID."""
@@ -369,6 +384,7 @@ def local_server(**env: str) -> Iterator[str]:
                 time.sleep(0.2)
             for _ in range(3):  # warm the compiled path: measure serving, not compiling
                 httpx.post(url + "/api/simulate", json=SIMULATE, timeout=120)
+            asyncio.run(_warm_live(url))
             yield url
         finally:
             if proc.poll() is None:
