@@ -91,7 +91,7 @@ def free_port() -> int:
 
 
 class ProcessServer:
-    """``uvicorn server.app:create_app --factory`` as a subprocess (so that a test can kill it)."""
+    """``apu-servo serve`` as a subprocess (so that a test can kill it)."""
 
     def __init__(self, data_dir: Path, port: int | None = None, **env: str) -> None:
         self.port = port or free_port()
@@ -110,8 +110,8 @@ class ProcessServer:
         return f"http://127.0.0.1:{self.port}"
 
     def start(self) -> ProcessServer:
-        cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory"]
-        cmd += ["--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"]
+        cmd = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)]
+        cmd += ["--log-level", "warning"]
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + 60

@@ -11,7 +11,7 @@ the errors. Two phases by default:
     far past them: the server must shed the excess with 429 / 503 (and ``Retry-After``), answer
     nothing else, and keep serving (``/api/health`` is polled all along).
 
-Without ``--url`` the server is started here (``uvicorn server.app:create_app --factory`` on a free
+Without ``--url`` the server is started here (``apu-servo serve``, as deployed, on a free
 port of 127.0.0.1, its own temporary data folder, the 3D scene off) and stopped by its PID.
 
     python -m benchmarks.load_test                 # both phases, 8 s each
@@ -294,8 +294,8 @@ def local_server(**env: str) -> Iterator[str]:
     port = free_port()
     with tempfile.TemporaryDirectory() as tmp:
         full = {**os.environ, "APU_SERVO_VISER": "false", "APU_SERVO_DATA_DIR": tmp, **env}
-        cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory"]
-        cmd += ["--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"]
+        cmd = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
+        cmd += ["--log-level", "warning"]
         log_path = Path(tmp) / "server.log"
         with open(log_path, "wb") as log:
             proc = subprocess.Popen(cmd, cwd=ROOT, env=full, stdout=log, stderr=subprocess.STDOUT)
