@@ -1,4 +1,4 @@
-# apu-servo: the dashboard, the API and the 3D scene on one port.
+# apu-servo: the dashboard, the API and the 3D scene on one port, behind nginx.
 #   docker build -t apu-servo . && docker run -p 8000:8000 apu-servo   ->  http://localhost:8000/
 # The steps are the README's (a venv, `pip install -e .`, `apu-servo serve`), split in two stages
 # so that the image carries no build caches.
@@ -27,21 +27,29 @@ RUN pip install --no-deps -e . && python -c "import server.app; from model.syste
 FROM python:3.11-slim
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
-    APU_SERVO_HOST=0.0.0.0 \
-    APU_SERVO_PORT=8000 \
+    APU_SERVO_HOST=127.0.0.1 \
+    APU_SERVO_PORT=8001 \
     APU_SERVO_DATA_DIR=/data
+# nginx, the reverse proxy in front of the app: header and body read timeouts, head and body size
+# limits and a per-address connection limit at the network edge (docker/nginx.conf,
+# docs/reliability.md "The reverse proxy")
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends nginx \
+    && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 10001 apu \
     && useradd --system --uid 10001 --gid apu --no-create-home --shell /usr/sbin/nologin apu \
     && mkdir -p /data && chown apu:apu /data
 COPY --from=build /opt/venv /opt/venv
 # owned by the runtime user so that numba can refresh its cache if the CPU differs from the build's
 COPY --from=build --chown=10001:10001 /app /app
+COPY docker/ /app/docker/
 WORKDIR /app
 USER 10001:10001
 VOLUME ["/data"]
-# uvicorn listens on all interfaces inside the container; viser stays on 127.0.0.1 and is reached
-# only through the FastAPI port (/viser/), so only 8000 is exposed.
+# nginx listens on all interfaces inside the container (8000) and passes requests to the app on
+# 127.0.0.1:8001; viser stays on 127.0.0.1 and is reached only through the app (/viser/), so only
+# 8000 is exposed. The health check goes through nginx, so it checks both.
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
     CMD ["python", "-c", "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4).status == 200 else 1)"]
-CMD ["apu-servo", "serve", "--host", "0.0.0.0", "--port", "8000"]
+CMD ["/app/docker/entrypoint.sh"]

@@ -342,8 +342,21 @@ def test_dockerfile_runs_as_non_root() -> None:
     assert users, "the final stage sets no USER"
     user = users[-1].split(":")[0]
     assert user not in ("root", "0"), user
-    # uvicorn on all interfaces inside the container, but viser is not given a public host
+    # nginx on all interfaces inside the container, the app and viser on 127.0.0.1 behind it
     assert "APU_SERVO_VISER_HOST" not in text
+    assert "APU_SERVO_HOST=127.0.0.1" in text and "docker/entrypoint.sh" in text
+
+
+def test_the_image_s_reverse_proxy_carries_the_connection_limits() -> None:
+    """docker/nginx.conf holds the settings' figures (the app's defaults) at the network edge."""
+    conf = (ROOT / "docker" / "nginx.conf").read_text()
+    s = Settings()
+    assert f"client_header_timeout {s.header_timeout:g}s;" in conf
+    assert f"client_body_timeout {s.body_timeout:g}s;" in conf
+    assert f"client_max_body_size {s.max_body_bytes // 1_000_000}m;" in conf
+    assert "large_client_header_buffers 4 8k;" in conf and s.max_header_bytes == 4 * 8 * 1024
+    assert "server 127.0.0.1:8001;" in conf and "listen 8000" in conf
+    assert "proxy_set_header Host $http_host;" in conf  # the app's Host allowlist sees the client's Host
 
 
 SECRET_PATTERNS = {
