@@ -246,4 +246,15 @@ def uvicorn_config(settings: Settings, app: Any = "server.app:create_app", **kw:
 
 def serve(settings: Settings, **kw: Any) -> None:
     """Serve the app (``apu-servo serve``) until interrupted."""
+    import resource
+
+    soft, _hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft != resource.RLIM_INFINITY and settings.max_connections + 64 > soft:
+        # past the descriptor limit, accept() fails before the cap can answer
+        log.warning(
+            "max_connections = %d is near the file-descriptor limit (ulimit -n = %d): "
+            "lower one or raise the other",
+            settings.max_connections,
+            soft,
+        )
     uvicorn.Server(uvicorn_config(settings, **kw)).run()
