@@ -81,8 +81,6 @@ def check_error_response(r: Any, where: str = "") -> None:
     ctype = r.headers.get("content-type", "")
     if isinstance(ctype, list):  # schemathesis' responses keep every value of a header
         ctype = ctype[0] if ctype else ""
-    if r.status_code == 400 and r.text == "Invalid HTTP request received.":
-        return  # uvicorn's HTTP parser refused the bytes (a header or URL no client sends): not the app
     assert ctype.startswith("application/json"), f"{where}: {r.status_code} {ctype} {r.text[:300]}"
     body = json.loads(r.text)
     assert "detail" in body, body
