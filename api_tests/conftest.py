@@ -22,6 +22,7 @@ import uvicorn
 from fastapi.testclient import TestClient
 
 from server.app import create_app
+from server.serving import uvicorn_config
 from server.settings import Settings
 
 # starlette's TestClient sends "Host: testserver": the tests' servers answer it too (the loopback
@@ -47,14 +48,15 @@ def client(settings: Settings) -> Iterator[TestClient]:
 
 
 class ThreadServer:
-    """uvicorn serving an app in a thread, on a socket bound to a free loopback port."""
+    """The app served in a thread as ``apu-servo serve`` serves it (``server.serving``: the same
+    protocol and connection limits, from the app's settings), on a free loopback port."""
 
     def __init__(self, app: Any) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(("127.0.0.1", 0))
         self.port = self.sock.getsockname()[1]
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
+        self.server = uvicorn.Server(uvicorn_config(app.state.settings, app, log_level="warning"))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
 
     @property
@@ -89,7 +91,7 @@ def free_port() -> int:
 
 
 class ProcessServer:
-    """``uvicorn server.app:create_app --factory`` as a subprocess (so that a test can kill it)."""
+    """``apu-servo serve`` as a subprocess (so that a test can kill it)."""
 
     def __init__(self, data_dir: Path, port: int | None = None, **env: str) -> None:
         self.port = port or free_port()
@@ -108,8 +110,8 @@ class ProcessServer:
         return f"http://127.0.0.1:{self.port}"
 
     def start(self) -> ProcessServer:
-        cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory"]
-        cmd += ["--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"]
+        cmd = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)]
+        cmd += ["--log-level", "warning"]
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + 60

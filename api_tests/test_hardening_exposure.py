@@ -91,6 +91,61 @@ def test_websockets_refuse_a_foreign_origin(scene_server, origin: str) -> None:
         assert info.value.response.status_code == 403, (path, origin)
 
 
+@pytest.mark.parametrize("origin", FOREIGN)
+def test_viser_s_own_port_refuses_a_foreign_origin(scene_server, origin: str) -> None:
+    """A page of another site connecting to viser's port directly (bypassing the relay): 403."""
+    _srv, app = scene_server
+    url = f"ws://127.0.0.1:{app.state.viser_port}/"
+    with pytest.raises(InvalidStatus) as info:
+        connect(url, origin=origin, subprotocols=[viser_subprotocol()], open_timeout=30)  # type: ignore[arg-type,list-item]
+    assert info.value.response.status_code == 403, origin
+    # a rebound name with its Origin equal to its Host: refused too
+    port = app.state.viser_port
+    assert " 403 " in _upgrade(port, "/", f"evil.example:{port}", f"http://evil.example:{port}")
+
+
+def test_viser_s_own_port_serves_the_relay_and_its_own_page(scene_server) -> None:
+    """No Origin (the relay's upstream connection) and viser's own origin on loopback connect."""
+    _srv, app = scene_server
+    port = app.state.viser_port
+    for origin in (None, f"http://127.0.0.1:{port}"):
+        with connect(
+            f"ws://127.0.0.1:{port}/", origin=origin, subprotocols=[viser_subprotocol()], open_timeout=30
+        ) as ws:  # type: ignore[arg-type,list-item]
+            assert len(ws.recv(timeout=30)) > 0
+    assert httpx.get(f"http://127.0.0.1:{port}/", timeout=30).status_code == 200  # viser's page, as before
+
+
+def test_the_viser_origin_patch_fits_the_installed_viser() -> None:
+    """Fails loudly when viser changes: the patch (server/viser_origin.py) is written for one
+    version and one call in viser's module; re-check both before moving the pin."""
+    import inspect
+
+    import viser
+    import viser.infra._infra as infra
+
+    from server.scene import VISER_VERSION
+    from server.viser_origin import ViserChanged, guard, guarded
+
+    assert viser.__version__ == VISER_VERSION, (
+        f"viser {viser.__version__} is installed; server/viser_origin.py patches viser {VISER_VERSION}"
+    )
+    source = inspect.getsource(infra)
+    assert "websockets.asyncio.server.serve(" in source and "process_request=" in source, (
+        "viser no longer calls websockets.asyncio.server.serve(process_request=...): the Origin patch "
+        "of its port would do nothing"
+    )
+    guard(Settings())
+    assert guarded()
+    real = viser.__version__
+    try:
+        viser.__version__ = "0.0.0"
+        with pytest.raises(ViserChanged):
+            guard(Settings())
+    finally:
+        viser.__version__ = real
+
+
 def _upgrade(port: int, path: str, host: str, origin: str | None) -> str:
     """A websocket handshake on a raw socket with the Host and Origin given; the status line back."""
     lines = [
@@ -287,8 +342,21 @@ def test_dockerfile_runs_as_non_root() -> None:
     assert users, "the final stage sets no USER"
     user = users[-1].split(":")[0]
     assert user not in ("root", "0"), user
-    # uvicorn on all interfaces inside the container, but viser is not given a public host
+    # nginx on all interfaces inside the container, the app and viser on 127.0.0.1 behind it
     assert "APU_SERVO_VISER_HOST" not in text
+    assert "APU_SERVO_HOST=127.0.0.1" in text and "docker/entrypoint.sh" in text
+
+
+def test_the_image_s_reverse_proxy_carries_the_connection_limits() -> None:
+    """docker/nginx.conf holds the settings' figures (the app's defaults) at the network edge."""
+    conf = (ROOT / "docker" / "nginx.conf").read_text()
+    s = Settings()
+    assert f"client_header_timeout {s.header_timeout:g}s;" in conf
+    assert f"client_body_timeout {s.body_timeout:g}s;" in conf
+    assert f"client_max_body_size {s.max_body_bytes // 1_000_000}m;" in conf
+    assert "large_client_header_buffers 4 8k;" in conf and s.max_header_bytes == 4 * 8 * 1024
+    assert "server 127.0.0.1:8001;" in conf and "listen 8000" in conf
+    assert "proxy_set_header Host $http_host;" in conf  # the app's Host allowlist sees the client's Host
 
 
 SECRET_PATTERNS = {
