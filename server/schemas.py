@@ -172,6 +172,9 @@ class LinearizeRequest(BaseModel):
 # --- jobs --------------------------------------------------------------------------------------
 
 
+JobPriority = Literal["interactive", "batch"]
+
+
 class _JobBase(BaseModel):
     model_config = ConfigDict(extra="forbid")
     preset: PresetName = "paper"
@@ -181,6 +184,11 @@ class _JobBase(BaseModel):
         default_factory=list, description="['n'] keeps the throttling ratio n by scaling d2."
     )
     with_series: bool = Field(False, description="Keep each case's time series (601 samples) too.")
+    priority: JobPriority = Field(
+        "batch",
+        description="'interactive' jobs (a map or a fit from the dashboard) run ahead of 'batch' jobs: "
+        "a batch job gives way between its batches.",
+    )
 
 
 class SweepJob(_JobBase):
@@ -231,12 +239,28 @@ class JobOut(BaseModel):
     id: str
     kind: str
     state: JobState
+    priority: JobPriority = "batch"
     progress: Progress
     created: float | None = None
     started: float | None = None
     finished: float | None = None
     error: str | None = None
+    note: str | None = Field(
+        None,
+        description="What happened to the job on the way, e.g. 'resumed after a server restart: 40 of "
+        "100 cases were done' or 'restarted after a server restart' (a single computation).",
+    )
+    server: str | None = Field(
+        None, description="The id of the server that holds the job's lease now (none when not running)."
+    )
     links: dict[str, str] = Field(default_factory=dict)
+
+
+class JobList(BaseModel):
+    total: int = Field(description="Jobs that match the filter (all pages).")
+    limit: int
+    offset: int
+    jobs: list[JobOut] = Field(description="One page of jobs, newest first.")
 
 
 class JobAccepted(BaseModel):

@@ -5,10 +5,22 @@ Physics parameters are request data, never settings.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def default_data_dir() -> Path:
+    """The per-user data folder: ``$XDG_DATA_HOME/apu-servo``, else ``~/.local/share/apu-servo``.
+
+    Not the working directory: two servers started from different folders find the same jobs,
+    and two servers on one data dir share it safely (each job is held under a lease, see
+    ``server/jobs.py``)."""
+    xdg = os.environ.get("XDG_DATA_HOME")
+    root = Path(xdg) if xdg and Path(xdg).is_absolute() else Path.home() / ".local" / "share"
+    return root / "apu-servo"
 
 
 class Settings(BaseSettings):
@@ -22,12 +34,28 @@ class Settings(BaseSettings):
         8081, ge=0, le=65535, description="viser's own port, always bound to 127.0.0.1 (0 = any free)."
     )
     viser: bool = Field(True, description="Start the 3D scene (viser) with the app.")
-    data_dir: Path = Field(Path("data"), description="Folder of the job database.")
+    data_dir: Path = Field(
+        default_factory=default_data_dir,
+        description="Folder of the job database ($XDG_DATA_HOME/apu-servo or ~/.local/share/apu-servo).",
+    )
     job_db: Path | None = Field(None, description="SQLite path; data_dir/jobs.sqlite3 when unset.")
     dask_scheduler: str | None = Field(
         None, description="tcp://host:port of a Dask scheduler; local process pool when unset."
     )
     job_workers: int = Field(2, ge=1, le=256, description="Processes of the local job pool.")
+    job_lease_s: float = Field(
+        30.0,
+        ge=0.5,
+        le=3600,
+        description="A server holds the job it runs under a lease this long, renewed every third of it; "
+        "another server on the same data dir takes the job over only once the lease has expired.",
+    )
+    job_retention_days: float | None = Field(
+        None, gt=0, description="Finished jobs older than this (days) are removed with their results."
+    )
+    job_retention_count: int | None = Field(
+        None, ge=0, description="At most this many finished jobs are kept (the newest), with their results."
+    )
     job_batch_cases: int = Field(
         0,
         ge=0,

@@ -1,4 +1,8 @@
-"""Batch jobs: POST /api/jobs, GET /api/jobs/{id}, GET /api/jobs/{id}/results, DELETE /api/jobs/{id}."""
+"""Batch jobs: POST /api/jobs, GET /api/jobs, GET /api/jobs/{id}, GET /api/jobs/{id}/results,
+DELETE /api/jobs/{id}.
+
+The 202 of ``POST /api/jobs`` carries OpenAPI links to the job's state, results and cancel (the
+job id in its body): a client, or schemathesis' stateful mode, follows them."""
 
 from __future__ import annotations
 
@@ -17,9 +21,11 @@ from ..schemas import (
     CasesJob,
     ErrorOut,
     JobAccepted,
+    JobList,
     JobOut,
     JobRequest,
     JobResults,
+    JobState,
     MonteCarloJob,
     SweepJob,
 )
@@ -50,13 +56,41 @@ def _out(job: dict[str, Any]) -> dict[str, Any]:
         "id": job["id"],
         "kind": job["kind"],
         "state": job["state"],
+        "priority": job["priority"],
         "progress": {"done": job["done"], "total": job["total"], "failed": job["failed"]},
         "created": job["created"],
         "started": job["started"],
         "finished": job["finished"],
         "error": job["error"],
+        "note": job["note"],
+        "server": job["owner"],
         "links": _links(job["id"]),
     }
+
+
+def _op(name: str, method: str) -> str:
+    """FastAPI's operationId of a route of this router (its default: name, path, method)."""
+    paths = {
+        "job_state": "/api/jobs/{job_id}",
+        "job_results": "/api/jobs/{job_id}/results",
+        "cancel": "/api/jobs/{job_id}",
+    }
+    return f"{name}{paths[name]}_{method}".replace("/", "_").replace("{", "_").replace("}", "_")
+
+
+# OpenAPI links of the 202: from the job id in its body to the job's state, results and cancel
+JOB_LINKS = {
+    name: {
+        "operationId": _op(route, method),
+        "parameters": {"job_id": "$response.body#/id"},
+        "description": text,
+    }
+    for name, route, method, text in [
+        ("GetJob", "job_state", "get", "The job's state and progress."),
+        ("GetJobResults", "job_results", "get", "The job's results so far."),
+        ("CancelJob", "cancel", "delete", "Cancel the job."),
+    ]
+}
 
 
 def _get(request: Request, job_id: str) -> dict[str, Any]:
@@ -160,7 +194,12 @@ def _expand(
     "/api/jobs",
     status_code=202,
     response_model=JobAccepted,
-    responses={422: {"model": ErrorOut}, 401: {"model": ErrorOut}},
+    responses={
+        202: {"links": JOB_LINKS},
+        422: {"model": ErrorOut},
+        401: {"model": ErrorOut},
+        503: {"model": ErrorOut, "description": "Jobs are unavailable (the job store): the reason."},
+    },
     summary="Submit a sweep, a Monte Carlo or a list of cases",
 )
 def submit(
@@ -216,6 +255,7 @@ def submit(
         list(req.hold),
         req.with_series,
         cases,
+        priority=req.priority,
     )
     runner.wake()
     return JSONResponse(
@@ -223,6 +263,25 @@ def submit(
         status_code=202,
         headers={"Location": f"/api/jobs/{job_id}"},
     )
+
+
+@router.get(
+    "/api/jobs",
+    response_model=JobList,
+    responses={422: {"model": ErrorOut}, 401: {"model": ErrorOut}},
+    summary="List jobs, newest first",
+)
+def list_jobs(
+    request: Request,
+    state: Annotated[
+        list[JobState] | None, Query(description="Only jobs in these states (repeat the parameter).")
+    ] = None,
+    limit: Annotated[int, Query(ge=1, le=1000, description="Jobs per page.")] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9, description="Jobs to skip (newest first).")] = 0,
+) -> dict[str, Any]:
+    """One page of job summaries, newest first, with the number of jobs that match (``total``)."""
+    total, jobs = _runner(request).store.list_jobs(list(state or []), limit, offset)
+    return {"total": total, "limit": limit, "offset": offset, "jobs": [_out(j) for j in jobs]}
 
 
 @router.get("/api/jobs/{job_id}", response_model=JobOut, responses=NOT_FOUND, summary="State and progress")
