@@ -196,7 +196,9 @@ def test_job_survives_a_killed_server(tmp_path: Path) -> None:
         # the plain-Python integrator, two cases per task: the job lasts long enough to be cut
         "scenario": {**SC, "t_end": 1.0, "solver": {"method": "LSODA"}},
     }
-    srv = ProcessServer(tmp_path, APU_SERVO_JOB_BATCH_CASES="2").start()
+    # a short lease: the restarted server (a new id) takes over once the killed one's has run out
+    env = {"APU_SERVO_JOB_BATCH_CASES": "2", "APU_SERVO_JOB_LEASE_S": "2"}
+    srv = ProcessServer(tmp_path, **env).start()
     try:
         job_id = httpx.post(srv.url + "/api/jobs", json=body, timeout=30).json()["id"]
         for _ in range(1200):
@@ -209,10 +211,11 @@ def test_job_survives_a_killed_server(tmp_path: Path) -> None:
         srv.kill()
     finally:
         srv.stop()
-    srv2 = ProcessServer(tmp_path, APU_SERVO_JOB_BATCH_CASES="2").start()
+    srv2 = ProcessServer(tmp_path, **env).start()
     try:
         j = wait_job(httpx.Client(base_url=srv2.url, timeout=30), job_id)
         assert j["state"] == "done" and j["progress"] == {"done": n, "total": n, "failed": 0}
+        assert j["note"].startswith("resumed after a server restart:"), j
         rows = httpx.get(f"{srv2.url}/api/jobs/{job_id}/results", timeout=30).json()["rows"]
     finally:
         srv2.stop()

@@ -21,6 +21,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 from . import dashboard
 from .deps import RunLimiter
 from .jobs import JobRunner
+from .openapi import conform
 from .routes import ROUTERS
 from .settings import Settings
 from .validation import TotalErrors, install_handlers
@@ -130,6 +131,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # fails the start-up, while an app built for a test that never starts holds no database
     app.state.jobs = None
     install_handlers(app)
+    plain_openapi = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = conform(plain_openapi())
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     for r in ROUTERS:
         app.include_router(r)
     dashboard.setup(app, settings)

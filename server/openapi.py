@@ -23,6 +23,30 @@ DEFAULT = Path(__file__).resolve().parent.parent / "api_tests" / "openapi.json"
 STAMP = "x-generated-with"
 
 
+SSE_ITEM = "x-itemSchema"
+
+
+def conform(spec: dict[str, Any]) -> dict[str, Any]:
+    """Make the app's document valid OpenAPI 3.1 (in place, and returned).
+
+    FastAPI describes a streamed response (SSE, JSON lines) by ``itemSchema``, a keyword of
+    OpenAPI 3.2, under its ``"openapi": "3.1.0"`` header, which validators refuse. Here such a
+    content gets a 3.1 ``schema`` (the stream is text) and keeps the item schema as the extension
+    ``x-itemSchema``, which 3.1 allows and a reader of 3.2 recognises.
+    """
+    for ops in spec.get("paths", {}).values():
+        for op in ops.values():
+            for resp in op.get("responses", {}).values() if isinstance(op, dict) else ():
+                for content in resp.get("content", {}).values():
+                    if "itemSchema" in content:
+                        content[SSE_ITEM] = content.pop("itemSchema")
+                        content.setdefault(
+                            "schema",
+                            {"type": "string", "description": "A stream of items (see x-itemSchema)."},
+                        )
+    return spec
+
+
 def schema() -> dict[str, Any]:
     from .app import create_app
     from .settings import Settings

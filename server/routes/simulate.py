@@ -296,7 +296,15 @@ reconnects (``Last-Event-ID``) gets the rest of the run, and one that reconnects
 # the GET and POST forms of the stream differ only in where the request comes from
 _STREAM_ROUTE: dict[str, Any] = {
     "response_class": EventSourceResponse,
-    "responses": {**ERRORS, 429: {"model": ErrorOut, "description": "Too many streams from this client."}},
+    # a stream's errors are JSON, not events: their content type is named (FastAPI would list
+    # them under the route's own media type, text/event-stream)
+    "responses": {
+        code: {
+            "description": r["description"],
+            "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorOut"}}},
+        }
+        for code, r in {**ERRORS, 429: {"description": "Too many streams from this client."}}.items()
+    },
     "description": _STREAM_DOC,
     "dependencies": [Depends(_slots, scope="request")],
 }
