@@ -1,7 +1,9 @@
 """Hardening, the job store under faults: a damaged or foreign database is moved aside, never
 emptied; an unusable data dir takes the jobs down with a 503 that says why and nothing else; a
 storage error mid-job leaves the runner alive, health 'degraded', and the job goes on by itself
-once the store writes again. Each over a real loopback socket."""
+once the store writes again; a second server on the same data dir starts, runs no case twice,
+and takes a killed server's job over once its lease has run out. Each over a real loopback
+socket."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import pytest
 from server.app import create_app
 from server.jobs import JobStore
 
-from .conftest import ThreadServer, make_settings
+from .conftest import ProcessServer, ThreadServer, make_settings
 
 pytestmark = pytest.mark.hardening
 
@@ -98,3 +100,74 @@ def test_a_storage_error_mid_job_degrades_then_recovers(tmp_path: Path, monkeypa
             time.sleep(0.1)
         assert len(c.get(f"/api/jobs/{job}/results").json()["rows"]) == 2
         assert c.get("/api/health").json()["status"] == "ok"
+
+
+def test_two_servers_on_one_data_dir_run_every_case_once(tmp_path: Path) -> None:
+    """Two servers whose settings differ in nothing (the port is their socket's) on one data dir:
+    both start and serve; the jobs submitted to either run, each case exactly once, by one of them."""
+    settings = make_settings(tmp_path, job_batch_cases=2, job_lease_s=10.0)
+    apps = [create_app(settings), create_app(settings)]
+    n_jobs, n_cases = 4, 6
+    with ThreadServer(apps[0]) as a, ThreadServer(apps[1]) as b:
+        assert a.port != b.port
+        clients = [httpx.Client(base_url=s.url, timeout=30) for s in (a, b)]
+        ids = []
+        for k in range(n_jobs):
+            cases = [{"d1": f"{0.6 + 0.05 * i + 0.01 * k:.2f} mm"} for i in range(n_cases)]
+            r = clients[k % 2].post(
+                "/api/jobs", json={"kind": "cases", "cases": cases, "scenario": JOB["scenario"]}
+            )
+            assert r.status_code == 202, r.text
+            ids.append(r.json()["id"])
+        deadline = time.monotonic() + 300
+        for job_id in ids:
+            while (j := clients[1].get(f"/api/jobs/{job_id}").json())["state"] != "done":
+                assert j["state"] in ("queued", "running") and time.monotonic() < deadline, j
+                time.sleep(0.1)
+        # both see every job
+        assert {j["id"] for j in clients[0].get("/api/jobs").json()["jobs"]} == set(ids)
+        for c in clients:
+            assert c.get("/api/health").json()["status"] == "ok"
+            c.close()
+    runs = [app.state.jobs.cases_run for app in apps]
+    assert sum(runs) == n_jobs * n_cases, runs  # no case ran twice, none was skipped
+    with sqlite3.connect(settings.job_db_path) as con:
+        count, distinct = con.execute(
+            "SELECT COUNT(*), COUNT(DISTINCT job_id || ':' || idx) FROM results"
+        ).fetchone()
+    assert count == distinct == n_jobs * n_cases
+
+
+def test_a_killed_servers_job_is_taken_over_by_the_other_after_its_lease(tmp_path: Path) -> None:
+    """Server A (a process) runs a job; server B on the same data dir leaves it alone while A
+    holds it; A is killed (-9): once A's lease runs out B finishes the job, each case once."""
+    n = 12
+    body = {
+        "kind": "sweep",
+        "vary": {"d1": [f"{0.6 + 0.03 * k:.2f} mm" for k in range(n)]},
+        "scenario": {"kind": "angle_step", "t_end": 0.5, "solver": {"method": "LSODA"}},
+    }
+    lease = 5.0  # long enough that a busy host never lets A's lease lapse while A lives
+    a = ProcessServer(tmp_path, APU_SERVO_JOB_BATCH_CASES="1", APU_SERVO_JOB_LEASE_S=str(lease)).start()
+    app_b = create_app(make_settings(tmp_path, job_batch_cases=1, job_lease_s=lease))
+    try:
+        with ThreadServer(app_b) as b, httpx.Client(base_url=b.url, timeout=30) as c:
+            job_id = httpx.post(a.url + "/api/jobs", json=body, timeout=30).json()["id"]
+            deadline = time.monotonic() + 180
+            while (j := c.get(f"/api/jobs/{job_id}").json())["progress"]["done"] < 2:
+                assert time.monotonic() < deadline, j
+                time.sleep(0.05)
+            assert j["server"] is not None and app_b.state.jobs.id != j["server"]  # A holds it
+            a.kill()
+            done_by_a = c.get(f"/api/jobs/{job_id}").json()["progress"]["done"]
+            assert done_by_a < n
+            while (j := c.get(f"/api/jobs/{job_id}").json())["state"] != "done":
+                assert time.monotonic() < deadline + 120, j
+                time.sleep(0.1)
+            rows = c.get(f"/api/jobs/{job_id}/results").json()["rows"]
+    finally:
+        a.stop()
+    assert j["progress"] == {"done": n, "total": n, "failed": 0}
+    assert j["note"] == f"resumed after a server restart: {done_by_a} of {n} cases were done"
+    assert [r["case"] for r in rows] == list(range(n)) and all(r["ok"] for r in rows)
+    assert app_b.state.jobs.cases_run == n - done_by_a  # B ran only what A had not finished
