@@ -201,9 +201,17 @@ def test_the_stateful_mode_follows_the_links_without_a_5xx(tmp_path: Path) -> No
     import schemathesis
     from hypothesis import HealthCheck
     from hypothesis import settings as hsettings
+    from schemathesis.checks import (
+        content_type_conformance,
+        not_a_server_error,
+        response_schema_conformance,
+        status_code_conformance,
+    )
 
     from .test_hardening_input import check_error_response
 
+    CONFORMANCE = [not_a_server_error, status_code_conformance, content_type_conformance]
+    CONFORMANCE.append(response_schema_conformance)
     schema = schemathesis.openapi.from_dict(_spec(tmp_path)).include(path_regex="^/api/jobs")
     schema.config.generation.update(database="none")
     with ThreadServer(create_app(make_settings(tmp_path, **LIMITS))) as srv:
@@ -218,6 +226,10 @@ def test_the_stateful_mode_follows_the_links_without_a_5xx(tmp_path: Path) -> No
                 counts = SEEN.setdefault(op, {})
                 counts[response.status_code] = counts.get(response.status_code, 0) + 1
                 check_error_response(response, op)
+                if response.status_code == 400 and response.text == "Invalid HTTP request received.":
+                    return  # uvicorn refused bytes that are not HTTP, before the app saw them
+                # and every answer is what the document says: its status, content type and body
+                case.validate_response(response, checks=CONFORMANCE, transport_kwargs=kwargs)
 
         Jobs.run(
             settings=hsettings(

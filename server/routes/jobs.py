@@ -196,6 +196,7 @@ def _expand(
     response_model=JobAccepted,
     responses={
         202: {"links": JOB_LINKS},
+        400: {"model": ErrorOut, "description": "The body cannot be decoded (not UTF-8, nested too deep)."},
         422: {"model": ErrorOut},
         401: {"model": ErrorOut},
         503: {"model": ErrorOut, "description": "Jobs are unavailable (the job store): the reason."},
