@@ -260,3 +260,27 @@ def test_a_single_kind_needs_its_run() -> None:
 
     with pytest.raises(ValueError, match="needs a run"):
         register(JobKind("broken", "single"))
+
+
+def test_a_version_1_database_gets_the_lease_columns_in_place(tmp_path: Path) -> None:
+    db = tmp_path / "jobs.sqlite3"
+    with sqlite3.connect(db) as con:  # the schema before leases, with one finished job
+        con.executescript(
+            "CREATE TABLE jobs (id TEXT PRIMARY KEY, kind TEXT NOT NULL, request TEXT NOT NULL, "
+            "base TEXT NOT NULL, scenario TEXT NOT NULL, hold TEXT NOT NULL, with_series INTEGER NOT NULL, "
+            "cases TEXT NOT NULL, state TEXT NOT NULL, total INTEGER NOT NULL, done INTEGER NOT NULL "
+            "DEFAULT 0, failed INTEGER NOT NULL DEFAULT 0, error TEXT, created REAL NOT NULL, started REAL, "
+            "finished REAL);"
+            "CREATE TABLE results (job_id TEXT NOT NULL, idx INTEGER NOT NULL, ok INTEGER NOT NULL, "
+            "row TEXT NOT NULL, PRIMARY KEY (job_id, idx));"
+            "INSERT INTO jobs VALUES ('old', 'cases', '{}', '{}', '{}', '[]', 0, '[{}]', 'done', 1, 1, 0, "
+            "NULL, 1.0, 2.0, 3.0);"
+            "INSERT INTO results VALUES ('old', 0, 1, '{\"case\": 0, \"ok\": true}');"
+            "PRAGMA user_version = 1;"
+        )
+    store = JobStore(db)
+    job = store.get("old")
+    assert job is not None and job["state"] == "done" and job["priority"] == "batch" and job["note"] is None
+    assert store.rows("old") == [{"case": 0, "ok": True}]
+    with sqlite3.connect(db) as con:
+        assert con.execute("PRAGMA user_version").fetchone()[0] == 2
