@@ -16,6 +16,7 @@ import pytest
 
 from server.app import create_app
 from server.jobs import JobStore
+from server.settings import Settings
 
 from .conftest import ProcessServer, ThreadServer, make_settings
 
@@ -171,3 +172,22 @@ def test_a_killed_servers_job_is_taken_over_by_the_other_after_its_lease(tmp_pat
     assert j["note"] == f"resumed after a server restart: {done_by_a} of {n} cases were done"
     assert [r["case"] for r in rows] == list(range(n)) and all(r["ok"] for r in rows)
     assert app_b.state.jobs.cases_run == n - done_by_a  # B ran only what A had not finished
+
+
+def test_two_servers_differing_only_in_port_both_start(tmp_path: Path, monkeypatch) -> None:
+    """Default settings (the 3D scene on, the per-user data dir: here under a tmp home), two
+    servers on two ports: both start, serve their scene and take jobs."""
+    monkeypatch.delenv("APU_SERVO_DATA_DIR", raising=False)
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    apps = [create_app(Settings(job_workers=1)), create_app(Settings(job_workers=1))]
+    with ThreadServer(apps[0]) as a, ThreadServer(apps[1]) as b:
+        for srv in (a, b):
+            with httpx.Client(base_url=srv.url, timeout=30) as c:
+                assert c.get("/api/health").json()["status"] == "ok"
+                assert c.get("/api/jobs").status_code == 200
+        assert apps[0].state.viser_port != apps[1].state.viser_port
+        assert (
+            apps[0].state.jobs.store.path
+            == apps[1].state.jobs.store.path
+            == tmp_path / "apu-servo" / "jobs.sqlite3"
+        )
