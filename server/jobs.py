@@ -383,13 +383,14 @@ class JobStore:
         now = time.time()
         with self.transaction() as db:
             row = db.execute(
-                f"SELECT id, state, kind, done, total FROM jobs WHERE {where} "
+                f"SELECT id, state, kind, done, total, owner FROM jobs WHERE {where} "
                 "ORDER BY priority, created LIMIT 1",
                 args,
             ).fetchone()
             if row is None:
                 return None
-            job_id, interrupted = row["id"], row["state"] == "running"
+            # running, and not by this server (which takes its own job again after a storage error)
+            job_id, interrupted = row["id"], row["state"] == "running" and row["owner"] != self.owner
             single = KINDS[row["kind"]].mode == "single"
             note = None
             if interrupted:
