@@ -1,7 +1,7 @@
 """Hardening, the job store under faults: a damaged or foreign database is moved aside, never
 emptied; an unusable data dir takes the jobs down with a 503 that says why and nothing else; a
 storage error mid-job leaves the runner alive, health 'degraded', and the job goes on by itself
-once the store writes again; a second server on the same data dir starts, runs no case twice,
+once the store writes again, and so does a store gone read-only; a second server on the same data dir starts, runs no case twice,
 and takes a killed server's job over once its lease has run out. Each over a real loopback
 socket."""
 
@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import sqlite3
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -191,3 +193,49 @@ def test_two_servers_differing_only_in_port_both_start(tmp_path: Path, monkeypat
             == apps[1].state.jobs.store.path
             == tmp_path / "apu-servo" / "jobs.sqlite3"
         )
+
+
+def test_a_read_only_store_serves_reads_degrades_and_recovers(tmp_path: Path) -> None:
+    """The store goes read-only under a running server (a read-only remount: the tests run as root,
+    whom file modes do not stop, so the server's connections are opened read-only instead): the
+    job routes still read, a new job is a 503 that says why, health says 'degraded', and a job
+    waiting in the store runs by itself once the store writes again."""
+    settings = make_settings(tmp_path)
+    read_only = {"on": False}
+    app = create_app(settings)
+    with ThreadServer(app) as srv, httpx.Client(base_url=srv.url, timeout=30) as c:
+        store = app.state.jobs.store
+        writable = store._connect
+
+        @contextmanager
+        def connect() -> Iterator[sqlite3.Connection]:
+            if not read_only["on"]:
+                with writable() as db:
+                    yield db
+                return
+            db = sqlite3.connect(f"file:{store.path}?mode=ro", uri=True, timeout=30, isolation_level=None)
+            db.row_factory = sqlite3.Row
+            try:
+                yield db
+            finally:
+                db.close()
+
+        store._connect = connect  # this server's store only: the test's own store below writes
+        read_only["on"] = True
+        job = JobStore(settings.job_db_path).create("cases", {}, {}, JOB["scenario"], [], False, [{}, {}])
+        app.state.jobs.wake()
+        deadline = time.monotonic() + 60
+        while c.get("/api/health").json()["status"] != "degraded":
+            assert time.monotonic() < deadline, "health never said degraded"
+            time.sleep(0.1)
+        assert "readonly" in c.get("/api/health").json()["problems"][0]
+        assert c.get(f"/api/jobs/{job}").json()["state"] == "queued"  # reads serve
+        assert c.get("/api/jobs").json()["total"] == 1
+        r = c.post("/api/jobs", json=JOB)
+        assert r.status_code == 503 and "readonly" in r.json()["detail"][0]["msg"], r.text
+        read_only["on"] = False  # writable again: the job goes on by itself
+        while c.get(f"/api/jobs/{job}").json()["state"] != "done":
+            assert time.monotonic() < deadline + 120, "the job did not run"
+            time.sleep(0.1)
+        assert len(c.get(f"/api/jobs/{job}/results").json()["rows"]) == 2
+        assert c.get("/api/health").json()["status"] == "ok"
