@@ -1,9 +1,9 @@
 """Hardening, the job store under faults: a damaged or foreign database is moved aside, never
 emptied; an unusable data dir takes the jobs down with a 503 that says why and nothing else; a
-storage error mid-job leaves the runner alive, health 'degraded', and the job goes on by itself
-once the store writes again, and so does a store gone read-only; a second server on the same data dir starts, runs no case twice,
-and takes a killed server's job over once its lease has run out. Each over a real loopback
-socket."""
+storage error mid-job (a full disk, a store gone read-only) leaves the runner alive, health
+'degraded', and the job goes on by itself once the store writes again; a second server on the
+same data dir starts, runs no case twice, and takes a killed server's job over once its lease
+has run out. Each over a real loopback socket."""
 
 from __future__ import annotations
 
