@@ -252,6 +252,7 @@ def test_the_api_token_guards_every_job_route(tmp_path: Path) -> None:
         job = r.json()["id"]
         routes = [
             ("POST", "/api/jobs"),
+            ("GET", "/api/jobs"),
             ("GET", f"/api/jobs/{job}"),
             ("GET", f"/api/jobs/{job}/results"),
             ("DELETE", f"/api/jobs/{job}"),

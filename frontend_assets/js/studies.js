@@ -69,9 +69,10 @@ export async function runStudy(kind) {
   } catch (e) { prog.textContent = ""; markBad(e); say(e.message, "error"); }
 }
 
-/** Submit a job, follow its progress, return its rows (in case order, with their series). */
+/** Submit a job, follow its progress, return its rows (in case order, with their series). A person
+ * waits for it: it runs as an interactive job, ahead of the batch jobs. */
 export async function runJob(body, prog) {
-  const job = await api("/api/jobs", body);
+  const job = await api("/api/jobs", { priority: "interactive", ...body });
   for (;;) {
     const st = await api(job.links.self, null, { method: "GET" });
     prog.textContent = `case ${st.progress.done} of ${st.progress.total} ...`;
