@@ -22,7 +22,7 @@ import uvicorn
 from fastapi.testclient import TestClient
 
 from server.app import create_app
-from server.settings import Settings
+from server.settings import Settings, proxy_options
 
 # starlette's TestClient sends "Host: testserver": the tests' servers answer it too (the loopback
 # names are the default; test_hardening_exposure checks that a foreign Host is refused)
@@ -54,7 +54,9 @@ class ThreadServer:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(("127.0.0.1", 0))
         self.port = self.sock.getsockname()[1]
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
+        # as `apu-servo serve` does: proxy headers only from the configured proxies
+        proxy = proxy_options(app.state.settings)
+        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", **proxy))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
 
     @property

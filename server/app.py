@@ -14,14 +14,15 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 import anyio
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from . import dashboard
+from .auth import Auth, require_auth
 from .deps import RunLimiter
 from .jobs import JobRunner
-from .routes import ROUTERS
+from .routes import GUARDED, OPEN, SOCKETS
 from .settings import Settings
 from .validation import TotalErrors, install_handlers
 
@@ -129,9 +130,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # the job store is opened (and created) by the lifespan, when the server starts: a bad path
     # fails the start-up, while an app built for a test that never starts holds no database
     app.state.jobs = None
+    app.state.auth = Auth(settings)
     install_handlers(app)
-    for r in ROUTERS:
+    for r in [*OPEN, *SOCKETS]:
         app.include_router(r)
+    for r in GUARDED:
+        app.include_router(r, dependencies=[Depends(require_auth)])
     dashboard.setup(app, settings)
     if settings.cors_origins:
         app.add_middleware(

@@ -192,7 +192,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
 def cmd_serve(args: argparse.Namespace) -> None:
     import uvicorn
 
-    from .settings import Settings
+    from .settings import Settings, proxy_options
 
     s = Settings()
     host = args.host or s.host
@@ -203,7 +203,13 @@ def cmd_serve(args: argparse.Namespace) -> None:
         flush=True,
     )
     uvicorn.run(
-        "server.app:create_app", factory=True, host=host, port=port, workers=1, log_level=args.log_level
+        "server.app:create_app",
+        factory=True,
+        host=host,
+        port=port,
+        workers=1,
+        log_level=args.log_level,
+        **proxy_options(s),
     )
 
 

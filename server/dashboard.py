@@ -43,6 +43,7 @@ from urllib.parse import quote
 from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
+from .auth import ws_allowed
 from .deps import origin_allowed
 from .scene import RUN_NOT_CACHED, RunCache, RunNotCached
 from .settings import Settings
@@ -82,6 +83,11 @@ def _asset_path(path: str) -> Path:
     if not found:
         raise HTTPException(status_code=404, detail="Not Found")
     return target
+
+
+def _may_upgrade(ws: WebSocket, settings: Settings) -> bool:
+    """The Origin check and the credential check (:mod:`server.auth`) of the page's websockets."""
+    return origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings) and ws_allowed(ws)
 
 
 def run_cache(app: Any) -> RunCache | None:
@@ -151,8 +157,8 @@ async def _relay(ws: WebSocket, app: FastAPI, settings: Settings) -> None:
     """Relay one viser client's websocket to the viser server on 127.0.0.1, frames both ways."""
     import websockets
 
-    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
-        await ws.close(code=1008, reason="origin not allowed")
+    if not _may_upgrade(ws, settings):
+        await ws.close(code=1008, reason="origin not allowed or not authenticated")
         return
     port = getattr(app.state, "viser_port", None)
     if port is None:
@@ -222,8 +228,8 @@ async def _scene_channel(ws: WebSocket, app: FastAPI, settings: Settings) -> Non
     server does not (or no longer) keep (the page runs again), and ``{"type": "error", "detail"}``
     for a bad message.
     """
-    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
-        await ws.close(code=1008, reason="origin not allowed")
+    if not _may_upgrade(ws, settings):
+        await ws.close(code=1008, reason="origin not allowed or not authenticated")
         return
     hub = getattr(app.state, "scene_hub", None)
     sid = session_id(ws.query_params.get("session"))

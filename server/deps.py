@@ -1,8 +1,7 @@
-"""Shared dependencies of the routes: the settings, the server's limits, the job token."""
+"""Shared dependencies of the routes: the settings, the server's limits, the Origin check."""
 
 from __future__ import annotations
 
-import hmac
 import threading
 from collections import Counter
 from collections.abc import Iterator
@@ -10,7 +9,7 @@ from contextlib import AbstractContextManager, contextmanager
 from typing import Annotated
 from urllib.parse import urlsplit
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, Request
 
 from .settings import Settings
 from .validation import Overloaded
@@ -140,18 +139,3 @@ def get_limiter(request: Request) -> RunLimiter:
 
 
 LimiterDep = Annotated[RunLimiter, Depends(get_limiter)]
-
-
-def require_token(request: Request) -> None:
-    """With ``APU_SERVO_API_TOKEN`` set, the job routes need ``Authorization: Bearer <token>``."""
-    token = request.app.state.settings.api_token
-    if not token:
-        return
-    got = request.headers.get("authorization", "")
-    scheme, _, value = got.partition(" ")
-    if scheme.lower() != "bearer" or not hmac.compare_digest(value.strip().encode(), token.encode()):
-        raise HTTPException(
-            401,
-            "a valid 'Authorization: Bearer <token>' header is needed",
-            {"WWW-Authenticate": "Bearer"},
-        )

@@ -275,16 +275,20 @@ class ErrorOut(BaseModel):
 
 
 class Health(BaseModel):
+    """Liveness. With a token set (``APU_SERVO_API_TOKEN``), a request without a credential sees
+    only ``status``; the rest (versions, job counts, runs, problems) needs the token or the login
+    cookie."""
+
     status: Literal["ok", "degraded"] = Field(
         description="'degraded' while a part cannot work (the job store): 'problems' says why."
     )
-    problems: list[str] = Field(default_factory=list, description="What is degraded, and why.")
-    version: str
-    versions: dict[str, str]
-    jobs: dict[str, int]
-    dask: bool
-    live_sessions: int = Field(0, description="Open live websocket sessions.")
-    runs: int = Field(0, description="Simulations running now.")
+    problems: list[str] | None = Field(None, description="What is degraded, and why.")
+    version: str | None = None
+    versions: dict[str, str] | None = None
+    jobs: dict[str, int] | None = None
+    dask: bool | None = None
+    live_sessions: int | None = Field(None, description="Open live websocket sessions.")
+    runs: int | None = Field(None, description="Simulations running now.")
 
 
 class ParamsOut(BaseModel):

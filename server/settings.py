@@ -6,8 +6,9 @@ Physics parameters are request data, never settings.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -48,7 +49,17 @@ class Settings(BaseSettings):
         description="Extra Origins allowed on websockets (the server's own host is always allowed).",
     )
     api_token: str | None = Field(
-        None, description="If set, the job routes need 'Authorization: Bearer <token>'."
+        None,
+        description="If set, every route but GET /api/health needs 'Authorization: Bearer <token>' or "
+        "the login cookie of POST /api/login (docs/api.md). Set but empty is a start-up error.",
+    )
+    max_auth_failures: int = Field(
+        10, gt=0, description="Wrong tokens per client address per minute; more are refused with 429."
+    )
+    forwarded_allow_ips: list[str] = Field(
+        default_factory=list,
+        description="Addresses of the reverse proxies whose X-Forwarded-For and X-Forwarded-Proto are "
+        "trusted (uvicorn's forwarded_allow_ips); none by default: the client is the socket's peer.",
     )
     max_t_end: float = Field(60.0, gt=0, description="Longest simulated time of one run (s).")
     max_samples: int = Field(100_000, gt=0, description="Most output samples of one run.")
@@ -69,6 +80,29 @@ class Settings(BaseSettings):
     max_ws_messages_per_s: float = Field(100.0, gt=0, description="Websocket messages per second per client.")
     max_streams_per_client: int = Field(4, gt=0, description="Open SSE streams per client address.")
 
+    @field_validator("api_token")
+    @classmethod
+    def _token_not_empty(cls, v: str | None) -> str | None:
+        if v is None:
+            return None
+        if not v.strip():
+            raise ValueError(
+                "APU_SERVO_API_TOKEN is set but empty: set a token, or unset the variable to run "
+                "without one (an empty token never means 'auth off')"
+            )
+        return v.strip()
+
     @property
     def job_db_path(self) -> Path:
         return self.job_db if self.job_db is not None else self.data_dir / "jobs.sqlite3"
+
+
+def proxy_options(settings: Settings) -> dict[str, Any]:
+    """uvicorn's proxy keywords: X-Forwarded-* are read only from ``forwarded_allow_ips``.
+
+    uvicorn's own default trusts them from 127.0.0.1, so any local client (or a page's fetch on the
+    same host) could name itself another address and escape the per-client limits.
+    """
+    if not settings.forwarded_allow_ips:
+        return {"proxy_headers": False}
+    return {"proxy_headers": True, "forwarded_allow_ips": list(settings.forwarded_allow_ips)}

@@ -1,13 +1,21 @@
-"""One router per resource."""
+"""One router per resource.
 
+``OPEN`` answers without a credential (liveness and the login itself); every router of
+``GUARDED`` needs the API token or the login cookie when one is set (:mod:`server.auth`), and so
+does every websocket of ``SOCKETS``, which checks it itself before the upgrade
+(:func:`server.auth.ws_allowed`: a dependency cannot refuse a handshake).
+"""
+
+from .. import auth
 from . import health, jobs, linearize, live, params, simulate, static
 
-ROUTERS = [
-    health.router,
+OPEN = [health.router, auth.router]
+GUARDED = [
     params.router,
     simulate.router,
     static.router,
     linearize.router,
     jobs.router,
-    live.router,
 ]
+SOCKETS = [live.router]
+ROUTERS = [*OPEN, *GUARDED, *SOCKETS]

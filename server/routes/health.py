@@ -9,6 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
 
+from ..auth import is_authenticated
 from ..schemas import Health
 
 router = APIRouter(tags=["health"])
@@ -23,13 +24,21 @@ def _versions() -> dict[str, str]:
     return out
 
 
-@router.get("/api/health", response_model=Health, summary="Liveness and versions")
+@router.get(
+    "/api/health",
+    response_model=Health,
+    response_model_exclude_none=True,
+    summary="Liveness and versions",
+)
 async def health(request: Request) -> Health:
     """Answers at once (it runs on the event loop and does no work), so it also shows that the
-    loop is not blocked by simulations or jobs."""
+    loop is not blocked by simulations or jobs. It needs no credential; with a token set, a
+    request without one sees only ``status`` (a liveness probe needs no more)."""
     runner = getattr(request.app.state, "jobs", None)
-    counts = runner.counts() if runner is not None else {}
     problem = runner.status() if runner is not None else None
+    if not is_authenticated(request):
+        return Health(status="degraded" if problem else "ok")
+    counts = runner.counts() if runner is not None else {}
     v = _versions()
     return Health(
         status="degraded" if problem else "ok",

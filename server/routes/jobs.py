@@ -5,14 +5,14 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Query, Request
+from fastapi import APIRouter, Body, HTTPException, Query, Request
 from fastapi.responses import JSONResponse, Response
 from pydantic import ValidationError
 
 from model import ServoParams
 from model.sweeps import apply_case, grid_cases, monte_carlo_cases
 
-from ..deps import SettingsDep, require_token
+from ..deps import SettingsDep
 from ..schemas import (
     CasesJob,
     ErrorOut,
@@ -27,7 +27,7 @@ from ..serialize import rows_csv, stamped
 from ..settings import Settings
 from ..validation import build_params, build_scenario, fail, raise_from
 
-router = APIRouter(tags=["jobs"], dependencies=[Depends(require_token)])
+router = APIRouter(tags=["jobs"])
 
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut, "description": "No job with this id."}}
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, WebSocket
 
+from ..auth import ws_allowed
 from ..deps import origin_allowed
 from ..live import run_session
 from ..validation import Overloaded, error_item
@@ -23,6 +24,9 @@ async def live(
     settings = app.state.settings
     if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
         await ws.close(code=1008, reason="origin not allowed")
+        return
+    if not ws_allowed(ws):  # closed before the upgrade: uvicorn answers 403
+        await ws.close(code=1008, reason="not authenticated")
         return
     limit = app.state.limiter.live
     try:

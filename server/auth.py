@@ -1,0 +1,259 @@
+"""Who may talk to the server: the API token, the login cookie, the failed-attempt limit.
+
+With ``APU_SERVO_API_TOKEN`` set, every route but liveness (``GET /api/health``) and the login
+itself needs one of two credentials:
+
+- ``Authorization: Bearer <token>`` (API clients; :data:`bearer`, so the OpenAPI document
+  carries the ``bearer`` security scheme and every guarded route declares it), or
+- the login cookie :data:`COOKIE`, set by ``POST /api/login`` (browsers: a page cannot put an
+  Authorization header on a websocket, so the cookie carries the credential there).
+
+The cookie's value is not the token: it is an HMAC-SHA256, keyed with a secret drawn at random
+when the process starts, of the token. It proves that its holder once sent the token, shows
+nothing of it, and stops working when the server restarts or the token changes. Every comparison
+is of two SHA-256 digests with :func:`hmac.compare_digest` (constant time, equal lengths).
+
+A client address that sent ``max_auth_failures`` wrong tokens in the last minute (a wrong
+``Bearer`` header or a wrong login; a missing or stale cookie is no attempt) is refused with 429
+(``Retry-After``) until the oldest of them is a minute old, whatever it sends: the token cannot be
+found by trying. Without a token set, everything is open and nothing here is checked.
+
+Websockets (the live session, the scene channel, the viser relay) call :func:`ws_allowed` before
+the upgrade; a refusal closes before accepting, which uvicorn answers with 403.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import secrets
+import threading
+import time
+from collections import deque
+from typing import Annotated, Any
+from urllib.parse import parse_qs
+
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from starlette.requests import HTTPConnection
+
+from .settings import Settings
+from .validation import Overloaded, error_item, fail
+
+COOKIE = "apu_auth"
+WINDOW = 60.0  # s: the failed-attempt limit counts the failures of the last minute
+NEEDED = "a valid 'Authorization: Bearer <token>' header or the login cookie (POST /api/login) is needed"
+
+bearer = HTTPBearer(
+    auto_error=False,
+    scheme_name="bearer",
+    description="The server's token (APU_SERVO_API_TOKEN); browsers log in with POST /api/login instead.",
+)
+
+
+def _digest(value: str) -> bytes:
+    return hashlib.sha256(value.encode("utf-8", "surrogatepass")).digest()
+
+
+class Auth:
+    """The token check of one app: the token, the process's cookie secret, the failure counts."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.token = settings.api_token
+        self.max_failures = settings.max_auth_failures
+        self._secret = secrets.token_bytes(32)
+        self._lock = threading.Lock()
+        self._failures: dict[str, deque[float]] = {}
+
+    @property
+    def on(self) -> bool:
+        return self.token is not None
+
+    def cookie_value(self) -> str:
+        """The login cookie's value: an HMAC of the token under this process's secret."""
+        assert self.token is not None
+        return hmac.new(self._secret, self.token.encode(), hashlib.sha256).hexdigest()
+
+    def token_ok(self, value: str) -> bool:
+        return self.token is not None and hmac.compare_digest(_digest(value), _digest(self.token))
+
+    def cookie_ok(self, value: str) -> bool:
+        return self.token is not None and hmac.compare_digest(_digest(value), _digest(self.cookie_value()))
+
+    def credentials_ok(self, authorization: str | None, cookie: str | None) -> bool:
+        """A Bearer token or the login cookie, either one right (both are compared, always)."""
+        scheme, _, value = (authorization or "").partition(" ")
+        by_header = scheme.lower() == "bearer" and self.token_ok(value.strip())
+        by_cookie = self.cookie_ok(cookie or "")
+        return by_header or by_cookie
+
+    # --- the failed-attempt limit ----------------------------------------------------------------
+
+    def _recent(self, client: str, now: float) -> deque[float]:
+        q = self._failures.setdefault(client, deque())
+        while q and q[0] <= now - WINDOW:
+            q.popleft()
+        return q
+
+    def check_not_locked(self, client: str) -> None:
+        """Raise the 429 answer while ``client`` has ``max_failures`` failures in the window."""
+        now = time.monotonic()
+        with self._lock:
+            q = self._recent(client, now)
+            if len(q) >= self.max_failures:
+                wait = max(1, int(q[0] + WINDOW - now) + 1)
+                raise Overloaded(
+                    f"{len(q)} wrong credentials from this client in the last {WINDOW:.0f} s "
+                    f"(the server's limit is {self.max_failures}); retry in {wait} s",
+                    status=429,
+                    retry_after=wait,
+                )
+            if not q:
+                self._failures.pop(client, None)
+
+    def failed(self, client: str) -> None:
+        with self._lock:
+            self._recent(client, time.monotonic()).append(time.monotonic())
+
+
+def get_auth(conn: HTTPConnection) -> Auth:
+    return conn.app.state.auth
+
+
+def _client(conn: HTTPConnection) -> str:
+    return conn.client.host if conn.client else "?"
+
+
+def unauthorized(loc: list[str | int] | None = None, msg: str = NEEDED) -> HTTPException:
+    """The 401 answer, in the one error shape, with ``WWW-Authenticate: Bearer``."""
+    item = error_item(loc or ["header", "authorization"], msg, None, "unauthorized")
+    return HTTPException(401, [item], {"WWW-Authenticate": "Bearer"})
+
+
+def is_authenticated(conn: HTTPConnection) -> bool:
+    """The request carries a right credential, or no token is set (no failure is counted)."""
+    auth = get_auth(conn)
+    if not auth.on:
+        return True
+    return auth.credentials_ok(conn.headers.get("authorization"), conn.cookies.get(COOKIE))
+
+
+def _check(conn: HTTPConnection) -> bool:
+    """A right credential; else a wrong Bearer token counts as a failed attempt of the client.
+
+    Only a token sent counts: the token may be a word a person chose, while the cookie is 256
+    random bits (a stale one, from before a restart, is no attack and must not lock the page out).
+    """
+    auth = get_auth(conn)
+    client = _client(conn)
+    auth.check_not_locked(client)
+    authorization = conn.headers.get("authorization")
+    if auth.credentials_ok(authorization, conn.cookies.get(COOKIE)):
+        return True
+    if authorization and authorization.partition(" ")[0].lower() == "bearer":
+        auth.failed(client)
+    return False
+
+
+def require_auth(
+    request: Request,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+) -> None:
+    """The dependency of every guarded route: 401 without a right credential, 429 when locked."""
+    if get_auth(request).on and not _check(request):
+        raise unauthorized()
+
+
+def ws_allowed(conn: HTTPConnection) -> bool:
+    """A websocket may upgrade: a right credential (cookie or Bearer header), or no token set."""
+    if not get_auth(conn).on:
+        return True
+    try:
+        return _check(conn)
+    except Overloaded:
+        return False
+
+
+# --- POST /api/login, POST /api/logout ---------------------------------------------------------
+
+router = APIRouter(tags=["auth"])
+
+_LOGIN_BODY = {
+    "required": True,
+    "content": {
+        media: {
+            "schema": {
+                "type": "object",
+                "properties": {"token": {"type": "string", "description": "The server's API token."}},
+                "required": ["token"],
+            }
+        }
+        for media in ("application/json", "application/x-www-form-urlencoded")
+    },
+}
+
+
+async def _sent_token(request: Request) -> str:
+    """The ``token`` of a JSON or form body; a 422 at ``body.token`` when there is none."""
+    raw = await request.body()
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    token: Any = None
+    try:
+        if kind == "application/x-www-form-urlencoded":
+            token = next(iter(parse_qs(raw.decode("utf-8"), max_num_fields=10).get("token", [])), None)
+        else:
+            data = json.loads(raw) if raw else None
+            token = data.get("token") if isinstance(data, dict) else None
+    except (ValueError, UnicodeError):
+        token = None
+    if not isinstance(token, str) or not token.strip():
+        fail(
+            ["body", "token"],
+            "token is missing: send {'token': '<the server's token>'} as JSON or a form field",
+            None,
+            "missing",
+        )
+    return token.strip()
+
+
+@router.post(
+    "/api/login",
+    status_code=204,
+    summary="Log in: exchange the token for the login cookie",
+    openapi_extra={"requestBody": _LOGIN_BODY},
+    responses={401: {"description": "Wrong token."}, 429: {"description": "Too many wrong tokens."}},
+)
+async def login(request: Request) -> Response:
+    """With the right token, sets the cookie ``apu_auth`` (HttpOnly, SameSite=Strict, Path=/,
+    Secure over https) that every route and websocket accepts; the answer never shows the token.
+    Without a token set on the server, it succeeds and sets no cookie."""
+    auth = get_auth(request)
+    token = await _sent_token(request)
+    if not auth.on:
+        return Response(status_code=204)
+    client = _client(request)
+    auth.check_not_locked(client)
+    if not auth.token_ok(token):
+        auth.failed(client)
+        raise unauthorized(["body", "token"], "token: the token sent is not the server's token")
+    resp = Response(status_code=204)
+    resp.set_cookie(
+        COOKIE,
+        auth.cookie_value(),
+        httponly=True,
+        samesite="strict",
+        path="/",
+        secure=request.url.scheme == "https",
+    )
+    return resp
+
+
+@router.post("/api/logout", status_code=204, summary="Log out: clear the login cookie")
+async def logout(request: Request) -> Response:
+    """Clears the login cookie of this browser (other holders of the cookie keep theirs until the
+    server restarts or the token changes)."""
+    resp = Response(status_code=204)
+    https = request.url.scheme == "https"
+    resp.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict", secure=https)
+    return resp
