@@ -1,5 +1,6 @@
 /* Talking to the server's REST API, and the message bar. */
 import { $, $$ } from "./state.js";
+import { showLogin } from "./login.js";
 
 export function say(text, kind = "info") {
   const m = $("#message");
@@ -29,6 +30,7 @@ export async function api(path, body, { method = "POST" } = {}) {
   let data = null;
   const text = await res.text();
   try { data = text ? JSON.parse(text) : null; } catch { data = null; }
+  if (res.status === 401) showLogin();  // the server has a token: log in, then the page reloads
   if (!res.ok) {
     const prefix = res.status === 422 ? "Bad value: " : res.status >= 500 ? `Server error (${res.status}): ` : `Error ${res.status}: `;
     const err = new Error(prefix + errorText(res.status, data ?? text.slice(0, 200)));

@@ -6,7 +6,7 @@
  * (the run's reference in the server's run cache) and the time it is at, over WS /dashboard/scene.
  *
  * Modules: state (S, units), api (REST, messages), panel (parameters, scenario, share link), runs,
- * plots, playback, scene (the scene link), live, studies, demo.
+ * plots, playback, scene (the scene link), live, studies, demo, login (the form a 401 shows).
  */
 import { $, $$, S } from "./state.js";
 import { api, say } from "./api.js";
@@ -56,11 +56,11 @@ async function main() {
   $("#demo-exit").addEventListener("click", () => { $("#demo").hidden = true; S.demo = -1; });
   window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
 
-  connectScene();
   drawPlots();
   try {
     S.meta = await api("/api/params", null, { method: "GET" });
   } catch (e) { say(`Cannot load the parameters: ${e.message}`, "error"); return; }
+  connectScene();  // after the first answer: without the login cookie its websockets are refused
   buildPanel();
   buildController();
   labelStudies();
