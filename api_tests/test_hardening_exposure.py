@@ -2,8 +2,8 @@
 
 viser listens on 127.0.0.1 only; the websockets (the viser relay, the scene channel, the live
 session) refuse a foreign Origin; CORS is off unless configured; the page's static files cannot
-reach outside frontend_assets/; the optional API token guards every job route; the Docker image
-runs as a non-root user; the repository holds no secrets.
+reach outside frontend_assets/; the Docker image runs as a non-root user; the repository holds no
+secrets. The API token and the login cookie: test_hardening_auth.py.
 """
 
 from __future__ import annotations
@@ -239,44 +239,6 @@ def test_the_page_files_are_served(page_server: ThreadServer) -> None:
         for f in ("js/main.js", "app.css"):
             r = c.get(f"/assets/{f}")
             assert r.status_code == 200 and r.content == (ASSETS / f).read_bytes()
-
-
-def test_the_api_token_guards_every_job_route(tmp_path: Path) -> None:
-    token = "t0ken-for-this-test-only"
-    app = create_app(make_settings(tmp_path, api_token=token))
-    good = {"Authorization": f"Bearer {token}"}
-    body = {"kind": "cases", "cases": [{}], "scenario": {"t_end": 0.2}}
-    with ThreadServer(app) as srv, httpx.Client(base_url=srv.url, timeout=60) as c:
-        r = c.post("/api/jobs", json=body, headers=good)
-        assert r.status_code == 202
-        job = r.json()["id"]
-        routes = [
-            ("POST", "/api/jobs"),
-            ("GET", f"/api/jobs/{job}"),
-            ("GET", f"/api/jobs/{job}/results"),
-            ("DELETE", f"/api/jobs/{job}"),
-        ]
-        bad_headers = [
-            {},
-            {"Authorization": "Bearer wrong"},
-            {"Authorization": f"Basic {token}"},
-            {"Authorization": token},
-            {"Authorization": f"Bearer {token}x"},
-            {"Authorization": "Bearer"},
-        ]
-        for method, path in routes:
-            for h in bad_headers:
-                r = c.request(method, path, headers=h, json=body if method == "POST" else None)
-                assert r.status_code == 401, (method, path, h, r.status_code)
-                assert r.headers["www-authenticate"] == "Bearer"
-                assert r.headers["content-type"].startswith("application/json") and "detail" in r.json()
-        for method, path in routes:
-            r = c.request(method, path, headers=good, json=body if method == "POST" else None)
-            assert 200 <= r.status_code < 300, (method, path, r.status_code)
-        # the other routes stay open, and nothing shows the token
-        assert c.get("/api/health").status_code == 200
-        for path in ("/api/health", "/api/params", "/openapi.json"):
-            assert token not in c.get(path).text
 
 
 def test_dockerfile_runs_as_non_root() -> None:

@@ -176,17 +176,6 @@ def test_422(jc: TestClient, body: dict, loc: list | None, word: str | None) -> 
     assert word in item["msg"]
 
 
-def test_token_guards_job_routes(tmp_path: Path) -> None:
-    with TestClient(create_app(make_settings(tmp_path, api_token="s3cret"))) as c:
-        body = {"kind": "cases", "cases": [{}], "scenario": SC}
-        assert c.post("/api/jobs", json=body).status_code == 401
-        assert c.post("/api/jobs", json=body, headers={"Authorization": "Bearer nope"}).status_code == 401
-        r = c.post("/api/jobs", json=body, headers={"Authorization": "Bearer s3cret"})
-        assert r.status_code == 202
-        assert c.get(f"/api/jobs/{r.json()['id']}").status_code == 401
-        assert c.post("/api/simulate", json={"scenario": SC}).status_code == 200  # other routes stay open
-
-
 def test_job_survives_a_killed_server(tmp_path: Path) -> None:
     """kill -9 mid-job, restart on the same database: every case present exactly once."""
     n = 14

@@ -19,6 +19,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from . import dashboard
+from .auth import RESPONSES as AUTH_RESPONSES
 from .auth import Auth, require_auth
 from .deps import RunLimiter
 from .jobs import JobRunner
@@ -135,7 +136,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in [*OPEN, *SOCKETS]:
         app.include_router(r)
     for r in GUARDED:
-        app.include_router(r, dependencies=[Depends(require_auth)])
+        app.include_router(r, dependencies=[Depends(require_auth)], responses=AUTH_RESPONSES)
     dashboard.setup(app, settings)
     if settings.cors_origins:
         app.add_middleware(

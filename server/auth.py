@@ -38,12 +38,19 @@ from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import HTTPConnection
 
+from .schemas import ErrorOut
 from .settings import Settings
 from .validation import Overloaded, error_item, fail
 
 COOKIE = "apu_auth"
 WINDOW = 60.0  # s: the failed-attempt limit counts the failures of the last minute
 NEEDED = "a valid 'Authorization: Bearer <token>' header or the login cookie (POST /api/login) is needed"
+
+# the answers every guarded route may give (its OpenAPI entry lists them)
+RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorOut, "description": "No credential, or a wrong one (WWW-Authenticate: Bearer)."},
+    429: {"model": ErrorOut, "description": "Too many wrong tokens from this client; see Retry-After."},
+}
 
 bearer = HTTPBearer(
     auto_error=False,
@@ -222,7 +229,11 @@ async def _sent_token(request: Request) -> str:
     status_code=204,
     summary="Log in: exchange the token for the login cookie",
     openapi_extra={"requestBody": _LOGIN_BODY},
-    responses={401: {"description": "Wrong token."}, 429: {"description": "Too many wrong tokens."}},
+    responses={
+        401: {"model": ErrorOut, "description": "Wrong token."},
+        422: {"model": ErrorOut, "description": "No token in the body."},
+        429: RESPONSES[429],
+    },
 )
 async def login(request: Request) -> Response:
     """With the right token, sets the cookie ``apu_auth`` (HttpOnly, SameSite=Strict, Path=/,
