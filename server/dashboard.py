@@ -21,6 +21,10 @@ Routes added here:
     controls send commands back. No series goes over it: the scene reads the run on the server,
     and a live session (``WS /api/live?scene=<id>``) pushes its state to the scene itself.
 
+With a token set (:mod:`server.auth`) the page and its assets and viser's page stay open (static
+files: the login form must show), while the three websockets need the login cookie (or a Bearer
+header) and are refused before the upgrade without it.
+
 How a page and its viser client are linked: the page picks a random session id, puts it in the
 iframe's address (``/viser/?session=<id>``) and in a cookie ``apu_scene`` scoped to ``/viser``; the
 relay reads the id from the websocket's query or, failing that, the cookie, and connects upstream to
