@@ -189,7 +189,7 @@ def test_wrong_tokens_past_the_limit_are_429_even_with_the_right_one(tmp_path: P
             assert r.status_code == 429, r.text
             assert int(r.headers["retry-after"]) >= 1
             item = r.json()["detail"][0]
-            assert item["type"] == "overloaded" and "wrong credentials" in item["msg"] and "3" in item["msg"]
+            assert item["type"] == "overloaded" and "wrong tokens" in item["msg"] and "3" in item["msg"]
         with pytest.raises(InvalidStatus):  # nor a websocket
             connect(srv.url.replace("http", "ws") + "/api/live", additional_headers=GOOD, open_timeout=30)
 

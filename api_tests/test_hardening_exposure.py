@@ -56,6 +56,7 @@ def test_defaults_listen_on_loopback_only() -> None:
     s = Settings()
     assert s.host == "127.0.0.1"
     assert s.cors_origins == [] and s.allowed_origins == [] and s.api_token is None
+    assert s.forwarded_allow_ips == []  # X-Forwarded-For believed from no one
 
 
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net/tcp")

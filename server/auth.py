@@ -44,6 +44,7 @@ from .validation import Overloaded, error_item, fail
 
 COOKIE = "apu_auth"
 WINDOW = 60.0  # s: the failed-attempt limit counts the failures of the last minute
+MAX_TRACKED = 10_000  # client addresses with recent failures kept before the quiet ones are dropped
 NEEDED = "a valid 'Authorization: Bearer <token>' header or the login cookie (POST /api/login) is needed"
 
 # the answers every guarded route may give (its OpenAPI entry lists them)
@@ -59,8 +60,13 @@ bearer = HTTPBearer(
 )
 
 
+def _bytes(value: str) -> bytes:
+    # surrogatepass: a token from the environment may hold undecodable bytes (surrogateescape)
+    return value.encode("utf-8", "surrogatepass")
+
+
 def _digest(value: str) -> bytes:
-    return hashlib.sha256(value.encode("utf-8", "surrogatepass")).digest()
+    return hashlib.sha256(_bytes(value)).digest()
 
 
 class Auth:
@@ -80,7 +86,7 @@ class Auth:
     def cookie_value(self) -> str:
         """The login cookie's value: an HMAC of the token under this process's secret."""
         assert self.token is not None
-        return hmac.new(self._secret, self.token.encode(), hashlib.sha256).hexdigest()
+        return hmac.new(self._secret, _bytes(self.token), hashlib.sha256).hexdigest()
 
     def token_ok(self, value: str) -> bool:
         return self.token is not None and hmac.compare_digest(_digest(value), _digest(self.token))
@@ -111,7 +117,7 @@ class Auth:
             if len(q) >= self.max_failures:
                 wait = max(1, int(q[0] + WINDOW - now) + 1)
                 raise Overloaded(
-                    f"{len(q)} wrong credentials from this client in the last {WINDOW:.0f} s "
+                    f"{len(q)} wrong tokens from this client in the last {WINDOW:.0f} s "
                     f"(the server's limit is {self.max_failures}); retry in {wait} s",
                     status=429,
                     retry_after=wait,
@@ -120,8 +126,12 @@ class Auth:
                 self._failures.pop(client, None)
 
     def failed(self, client: str) -> None:
+        now = time.monotonic()
         with self._lock:
-            self._recent(client, time.monotonic()).append(time.monotonic())
+            if len(self._failures) > MAX_TRACKED:  # many addresses: forget the ones gone quiet
+                for key in [k for k, q in self._failures.items() if not q or q[-1] <= now - WINDOW]:
+                    del self._failures[key]
+            self._recent(client, now).append(now)
 
 
 def get_auth(conn: HTTPConnection) -> Auth:
