@@ -182,7 +182,8 @@ def test_wrong_tokens_past_the_limit_are_429_even_with_the_right_one(tmp_path: P
         stale = {"Cookie": f"{COOKIE}=stale"}
         assert c.get("/api/params", headers=stale).status_code == 401  # nor a stale cookie
         assert _login(c, "wrong-1").status_code == 401
-        assert c.get("/api/params", headers={"Authorization": "Bearer wrong-2"}).status_code == 401
+        # health answers anyone, but shows more to a token: a wrong one counts there too
+        assert c.get("/api/health", headers={"Authorization": "Bearer wrong-2"}).json() == {"status": "ok"}
         assert _login(c, "wrong-3").status_code == 401
         for attempt in (lambda: _login(c), lambda: c.get("/api/params", headers=GOOD)):
             r = attempt()
@@ -190,6 +191,7 @@ def test_wrong_tokens_past_the_limit_are_429_even_with_the_right_one(tmp_path: P
             assert int(r.headers["retry-after"]) >= 1
             item = r.json()["detail"][0]
             assert item["type"] == "overloaded" and "wrong tokens" in item["msg"] and "3" in item["msg"]
+        assert c.get("/api/health", headers=GOOD).json() == {"status": "ok"}  # liveness only
         with pytest.raises(InvalidStatus):  # nor a websocket
             connect(srv.url.replace("http", "ws") + "/api/live", additional_headers=GOOD, open_timeout=30)
 

@@ -18,7 +18,7 @@ A client address that sent ``max_auth_failures`` wrong tokens in the last minute
 (``Retry-After``) until the oldest of them is a minute old, whatever it sends: the token cannot be
 found by trying. Without a token set, everything is open and nothing here is checked.
 
-Websockets (the live session, the scene channel, the viser relay) call :func:`ws_allowed` before
+Websockets (the live session, the scene channel, the viser relay) call :func:`authenticated` before
 the upgrade; a refusal closes before accepting, which uvicorn answers with 403.
 """
 
@@ -148,14 +148,6 @@ def unauthorized(loc: list[str | int] | None = None, msg: str = NEEDED) -> HTTPE
     return HTTPException(401, [item], {"WWW-Authenticate": "Bearer"})
 
 
-def is_authenticated(conn: HTTPConnection) -> bool:
-    """The request carries a right credential, or no token is set (no failure is counted)."""
-    auth = get_auth(conn)
-    if not auth.on:
-        return True
-    return auth.credentials_ok(conn.headers.get("authorization"), conn.cookies.get(COOKIE))
-
-
 def _check(conn: HTTPConnection) -> bool:
     """A right credential; else a wrong Bearer token counts as a failed attempt of the client.
 
@@ -182,8 +174,13 @@ def require_auth(
         raise unauthorized()
 
 
-def ws_allowed(conn: HTTPConnection) -> bool:
-    """A websocket may upgrade: a right credential (cookie or Bearer header), or no token set."""
+def authenticated(conn: HTTPConnection) -> bool:
+    """A right credential (cookie or Bearer header), or no token set; never raises.
+
+    For the websockets (checked before the upgrade) and for health (which shows more with a
+    credential, so it counts wrong tokens like any route: no oracle that escapes the limit). A
+    locked-out client is not authenticated.
+    """
     if not get_auth(conn).on:
         return True
     try:

@@ -47,7 +47,7 @@ from urllib.parse import quote
 from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
-from .auth import ws_allowed
+from .auth import authenticated
 from .deps import origin_allowed
 from .scene import RUN_NOT_CACHED, RunCache, RunNotCached
 from .settings import Settings
@@ -91,7 +91,7 @@ def _asset_path(path: str) -> Path:
 
 def _may_upgrade(ws: WebSocket, settings: Settings) -> bool:
     """The Origin check and the credential check (:mod:`server.auth`) of the page's websockets."""
-    return origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings) and ws_allowed(ws)
+    return origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings) and authenticated(ws)
 
 
 def run_cache(app: Any) -> RunCache | None:

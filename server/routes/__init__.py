@@ -3,7 +3,7 @@
 ``OPEN`` answers without a credential (liveness and the login itself); every router of
 ``GUARDED`` needs the API token or the login cookie when one is set (:mod:`server.auth`), and so
 does every websocket of ``SOCKETS``, which checks it itself before the upgrade
-(:func:`server.auth.ws_allowed`: a dependency cannot refuse a handshake).
+(:func:`server.auth.authenticated`: a dependency cannot refuse a handshake).
 """
 
 from .. import auth

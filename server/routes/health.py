@@ -9,7 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
 
-from ..auth import is_authenticated
+from ..auth import authenticated
 from ..schemas import Health
 
 router = APIRouter(tags=["health"])
@@ -36,7 +36,7 @@ async def health(request: Request) -> Health:
     request without one sees only ``status`` (a liveness probe needs no more)."""
     runner = getattr(request.app.state, "jobs", None)
     problem = runner.status() if runner is not None else None
-    if not is_authenticated(request):
+    if not authenticated(request):
         return Health(status="degraded" if problem else "ok")
     counts = runner.counts() if runner is not None else {}
     v = _versions()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, WebSocket
 
-from ..auth import ws_allowed
+from ..auth import authenticated
 from ..deps import origin_allowed
 from ..live import run_session
 from ..validation import Overloaded, error_item
@@ -25,7 +25,7 @@ async def live(
     if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
         await ws.close(code=1008, reason="origin not allowed")
         return
-    if not ws_allowed(ws):  # closed before the upgrade: uvicorn answers 403
+    if not authenticated(ws):  # closed before the upgrade: uvicorn answers 403
         await ws.close(code=1008, reason="not authenticated")
         return
     limit = app.state.limiter.live
