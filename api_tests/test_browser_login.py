@@ -22,7 +22,7 @@ import pytest
 
 from .test_browser_dashboard import ARTIFACTS, CHROME_ARGS, CHROMIUM, _free_port, _unavailable
 
-pytestmark = [pytest.mark.browser, pytest.mark.hardening]
+pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "a-token-for-the-browser-test"
