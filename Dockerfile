@@ -29,7 +29,9 @@ ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     APU_SERVO_HOST=127.0.0.1 \
     APU_SERVO_PORT=8001 \
-    APU_SERVO_DATA_DIR=/data
+    APU_SERVO_DATA_DIR=/data \
+    APU_SERVO_FORWARDED_ALLOW_IPS='["127.0.0.1"]'
+# (nginx, on the same host, is the one proxy whose X-Forwarded-For the app believes)
 # nginx, the reverse proxy in front of the app: header and body read timeouts, head and body size
 # limits and a per-address connection limit at the network edge (docker/nginx.conf,
 # docs/reliability.md "The reverse proxy")

@@ -14,15 +14,17 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 import anyio
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from . import dashboard
+from .auth import RESPONSES as AUTH_RESPONSES
+from .auth import Auth, require_auth
 from .deps import RunLimiter
 from .jobs import JobRunner
 from .openapi import conform
-from .routes import ROUTERS
+from .routes import GUARDED, OPEN, SOCKETS
 from .settings import Settings
 from .validation import TotalErrors, install_handlers
 
@@ -130,6 +132,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # the job store is opened (and created) by the lifespan, when the server starts: a bad path
     # fails the start-up, while an app built for a test that never starts holds no database
     app.state.jobs = None
+    app.state.auth = Auth(settings)
     install_handlers(app)
     plain_openapi = app.openapi
 
@@ -139,8 +142,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
-    for r in ROUTERS:
+    for r in [*OPEN, *SOCKETS]:
         app.include_router(r)
+    for r in GUARDED:
+        app.include_router(r, dependencies=[Depends(require_auth)], responses=AUTH_RESPONSES)
     dashboard.setup(app, settings)
     if settings.cors_origins:
         app.add_middleware(

@@ -38,7 +38,7 @@ import h11
 import uvicorn
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from .settings import Settings
+from .settings import Settings, proxy_options
 from .validation import ErrorResponse, error_item
 
 log = logging.getLogger("apu_servo")
@@ -240,6 +240,7 @@ def uvicorn_config(settings: Settings, app: Any = "server.app:create_app", **kw:
         h11_max_incomplete_event_size=settings.max_header_bytes,
         ws_max_size=WS_FRAME_FACTOR * settings.max_ws_message_bytes,
         ws_max_queue=WS_MAX_QUEUE,
+        **proxy_options(settings),  # X-Forwarded-* only from configured proxies
         **kw,
     )
 
