@@ -1,4 +1,4 @@
-"""The ``apu-servo`` command line: serve, simulate, static, sweep, params, reproduce.
+"""The ``apu-servo`` command line: serve, simulate, static, sweep, fit, params, reproduce.
 
 Bad input exits with status 2 and one line on stderr naming the field, the value and the range.
 """
@@ -112,6 +112,41 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         )
     else:
         _write(args, rows_csv(rows))
+
+
+def _fit_text(out: dict[str, Any]) -> str:
+    """A fit's estimates, intervals, correlation and residual as a short text report."""
+    lines = [f"{'name':<8} {'value':>12} {'95% interval':>27}  unit"]
+    for name, e in out["estimates"].items():
+        ci = "-" if e["ci_low"] is None else f"{e['ci_low']:.6g} .. {e['ci_high']:.6g}"
+        lines.append(f"{name:<8} {e['value']:>12.6g} {ci:>27}  {e['unit']}")
+    names = list(out["estimates"])
+    lines.append("correlation:")
+    for name, row in zip(names, out["correlation"], strict=True):
+        lines.append(f"  {name:<8}" + "".join("       -" if c is None else f"{c:+8.3f}" for c in row))
+    lines.append(
+        f"residual RMS: {out['rms_pct']:.3g} % of the range (initial {out['rms_pct_initial']:.3g} %)"
+    )
+    lines.append(f"identifiable: {'yes' if out['identifiable'] else 'no'}")
+    lines += [f"warning: {w}" for w in out["warnings"]]
+    return "\n".join(lines)
+
+
+def cmd_fit(args: argparse.Namespace) -> None:
+    from model.fit import fit, read_csv
+
+    try:
+        with open(args.data) as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ValueError(f"{args.data}: cannot read the data ({exc.strerror})") from None
+    free = [f.strip() for f in (args.free or "").split(",") if f.strip()]
+    data = read_csv(text)
+    out = jsonable(fit(data, free, _params(args), _scenario(args)).to_dict())
+    if args.format == "json":
+        _write(args, json.dumps(stamped(out)))
+    else:
+        _write(args, _fit_text(out))
 
 
 def params_listing() -> dict[str, Any]:
@@ -278,6 +313,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     sp.add_argument("--format", choices=["json", "csv"], default="csv")
     sp.set_defaults(func=cmd_sweep)
+
+    sp = sub.add_parser("fit", help="fit parameters to test data (a time series or a static curve)")
+    sp.add_argument("data", help="CSV: t plus any of p2, y, theta, current; or current,p2; or p2,theta")
+    sp.add_argument("--free", required=True, help="parameters to fit, e.g. C1,Fc,By (bounds: their ranges)")
+    _common(sp)
+    _scenario_args(sp)
+    sp.add_argument("--format", choices=["json", "text"], default="json")
+    sp.set_defaults(func=cmd_fit)
 
     sp = sub.add_parser("params", help="every parameter: units, range, group, choices, preset values")
     sp.add_argument("--format", choices=["text", "json"], default="text")

@@ -1,0 +1,53 @@
+"""`apu-servo fit`, run as a user would."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from model import Scenario, ServoParams, simulate
+from server.serialize import series_csv
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "server.cli", *args], capture_output=True, text=True)
+
+
+def test_fit_recovers_synthetic_parameters(tmp_path):
+    r = simulate(ServoParams(C1=0.5, Fc=10.0, By=5.0), Scenario(), n_points=201)
+    rng = np.random.default_rng(0)
+    cols = {
+        "t": r.t,
+        **{s: r[s] + rng.normal(0, 0.01 * np.ptp(r[s]), r.t.size) for s in ("p2", "y", "theta")},
+    }
+    path = tmp_path / "step.csv"
+    path.write_text(series_csv(cols, {k: r.units[k] for k in cols}))
+    out = cli("fit", str(path), "--free", "C1,Fc,By", "--scenario", "feedforward_step", "--target", "80deg")
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d["format_version"] >= 1 and d["identifiable"] is True
+    for name, true in {"C1": 0.5, "Fc": 10.0, "By": 5.0}.items():
+        e = d["estimates"][name]
+        assert e["ci_low"] <= true <= e["ci_high"], (name, e)
+    assert d["rms_pct"] == pytest.approx(1.0, rel=0.2)
+
+
+@pytest.mark.parametrize(
+    ("text", "free", "says"),
+    [
+        ("t [s],p2 [Pa]\n0,1\n1,2\n0.5,3\n2,4\n3,5\n", "C1", "row 4, column 't'"),
+        (
+            "current [A],p2 [Pa]\n0,1\n0.01,2\n0.02,3\n0.03,4\n0.04,5\n",
+            "C2",
+            "'C2' is not a numeric parameter",
+        ),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, text, free, says):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    out = cli("fit", str(path), "--free", free)
+    assert out.returncode == 2
+    assert says in out.stderr and out.stderr.count("\n") == 1
