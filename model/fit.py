@@ -243,7 +243,7 @@ class FitResult:
         }
 
 
-def _bounds(free: Sequence[str], base: ServoParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+def free_bounds(free: Sequence[str], base: ServoParams) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Initial values and bounds (from ServoParams) of the free parameters; unknown names refused."""
     if not free:
         raise ValueError("free: name at least one parameter to fit, e.g. C1,Fc,By")
@@ -367,6 +367,19 @@ def _correlated(corr: list[list[float | None]], names: list[str]) -> list[str]:
     return out
 
 
+def check(data: FitData, free: Sequence[str], base: ServoParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Refuse a fit that cannot run (``free`` names, too few points for them) before it runs;
+    returns :func:`free_bounds`."""
+    bounds = free_bounds(free, base)
+    n = len(free)
+    if data.n_points * len(data.signals) <= n + 1:
+        raise DataError(
+            f"too few points: {data.n_points} rows of {len(data.signals)} signal(s) for {n} free "
+            f"parameters; need more than {n + 1} values"
+        )
+    return bounds
+
+
 def fit(
     data: FitData,
     free: Sequence[str],
@@ -386,14 +399,9 @@ def fit(
 
     base = base or ServoParams()
     scenario = scenario or Scenario()
-    x0, lo, hi = _bounds(free, base)
+    x0, lo, hi = check(data, free, base)
     names = list(free)
     n = len(names)
-    if data.n_points * len(data.signals) <= n + 1:
-        raise DataError(
-            f"too few points: {data.n_points} rows of {len(data.signals)} signal(s) for {n} free "
-            f"parameters; need more than {n + 1} values"
-        )
     scale = _scales(x0, lo, hi)
     u0 = np.clip(x0, lo, hi) / scale
     obj = _Objective(data, names, base, scenario, scale, progress)

@@ -8,7 +8,8 @@ job's counters in the same transaction, so a case's row is written exactly once 
 runs again after a crash. The database runs in WAL mode (readers never wait for the writer).
 On start the runner picks up every job left ``queued`` or ``running`` and runs only the cases
 that have no row yet: a server stopped mid-job resumes it, loses no finished case and writes
-none twice.
+none twice. A job that is one computation (:data:`SINGLE_KINDS`: a fit) cannot resume half way:
+it starts again from the beginning, and its ``on_restart`` says so.
 
 Execution
 ---------
@@ -42,7 +43,9 @@ from pathlib import Path
 from typing import Any
 
 from model.batch import batch_size, batches, process_pool, run_cases
+from model.params import error_line
 
+from . import fit_job
 from .serialize import jsonable
 from .settings import Settings
 
@@ -81,6 +84,14 @@ ACTIVE = ("queued", "running")
 
 
 SCHEMA_VERSION = 1  # PRAGMA user_version of a job database this code wrote
+
+# Job kinds that are one computation, ``run(spec, progress) -> JSON``, not a list of cases: they
+# run in the runner's thread and start again from the beginning after a restart.
+SINGLE_KINDS: dict[str, Any] = {"fit": fit_job}
+
+
+class _Interrupted(Exception):
+    """A single computation stopped by a cancel or a server stop."""
 
 
 class StoreUnavailable(RuntimeError):
@@ -172,7 +183,10 @@ class JobStore:
         hold: list[str],
         with_series: bool,
         cases: list[dict[str, Any]],
+        total: int | None = None,
     ) -> str:
+        """A new queued job; ``total`` is the progress's total when the job is not a list of
+        cases (a single computation), else the number of cases."""
         job_id = uuid.uuid4().hex[:16]
         with self.transaction() as db:
             db.execute(
@@ -187,7 +201,7 @@ class JobStore:
                     json.dumps(hold),
                     int(with_series),
                     json.dumps(jsonable(cases)),
-                    len(cases),
+                    len(cases) if total is None else total,
                     time.time(),
                 ),
             )
@@ -275,6 +289,23 @@ class JobStore:
                     r.pop("series", None)
                 out.append(r)
         return out
+
+    # --- single computations (a fit): progress, and the one result row ---
+    def set_progress(self, job_id: str, done: int, total: int) -> None:
+        with self.transaction() as db:
+            db.execute(
+                "UPDATE jobs SET done = ?, total = ? WHERE id = ? AND state IN ('queued', 'running')",
+                (done, total, job_id),
+            )
+
+    def record_result(self, job_id: str, result: dict[str, Any]) -> None:
+        """A single computation's result as its one row (index 0); its progress complete."""
+        with self.transaction() as db:
+            db.execute(
+                "INSERT OR REPLACE INTO results (job_id, idx, ok, row) VALUES (?, 0, 1, ?)",
+                (job_id, json.dumps(jsonable(result))),
+            )
+            db.execute("UPDATE jobs SET done = total WHERE id = ?", (job_id,))
 
     def counts(self) -> dict[str, int]:
         with self._connect() as db:
@@ -471,11 +502,32 @@ class JobRunner:
             if not self._stop.is_set():
                 self.store.set_state(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
 
+    def _run_single(self, job: dict[str, Any]) -> None:
+        """A job that is one computation: run it here; a restart runs it again from the start."""
+        job_id = job["id"]
+
+        def progress(done: int, total: int) -> None:
+            if self._stop.is_set() or job_id in self._cancelled:
+                raise _Interrupted
+            self.store.set_progress(job_id, done, total)
+
+        try:
+            result = SINGLE_KINDS[job["kind"]].run(job, progress)
+        except _Interrupted:
+            return  # cancelled, or the server stops: the job stays 'running' and restarts later
+        except ValueError as exc:
+            self.store.set_state(job_id, "failed", error=error_line(exc))
+            return
+        self.store.record_result(job_id, result)
+        self.store.set_state(job_id, "done")
+
     def _run(self, job_id: str) -> None:
         job = self.store.load(job_id)
         if job is None:
             return
         self.store.set_state(job_id, "running")
+        if job["kind"] in SINGLE_KINDS:
+            return self._run_single(job)
         pending = [i for i in range(job["total"]) if i not in job["done_idx"]]
         base, scen, hold, ws = (
             job["base"],

@@ -216,7 +216,20 @@ class CasesJob(_JobBase):
     cases: list[dict[str, Number]] = Field(..., min_length=1)
 
 
-JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob, Field(discriminator="kind")]
+class FitJob(_JobBase):
+    """Fit parameters to test data: one computation, which starts again from the beginning if the
+    server restarts while it runs (hold and with_series do not apply)."""
+
+    kind: Literal["fit"]
+    data: str = Field(
+        ...,
+        description="The test data as CSV text, units in the headers ('t [s],p2 [Pa],theta [rad]'): "
+        "t plus any of p2, y, theta, current; or current and p2; or p2 and theta (static curves).",
+    )
+    free: list[str] = Field(..., min_length=1, description="Parameters to fit, e.g. ['C1', 'Fc', 'By'].")
+
+
+JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob | FitJob, Field(discriminator="kind")]
 
 JobState = Literal["queued", "running", "done", "failed", "cancelled"]
 
@@ -236,6 +249,11 @@ class JobOut(BaseModel):
     started: float | None = None
     finished: float | None = None
     error: str | None = None
+    on_restart: str | None = Field(
+        None,
+        description="What a server restart does to the job: a job of cases resumes the cases without "
+        "a row; a job that is one computation (a fit) starts again from the beginning.",
+    )
     links: dict[str, str] = Field(default_factory=dict)
 
 
@@ -253,7 +271,10 @@ class JobResults(BaseModel):
     progress: Progress
     rows: list[dict[str, Any]] = Field(
         description="One row per finished case, in case order: the case's values, ok, error and "
-        "the metrics flattened as 'p2.settling_time_2pct'."
+        "the metrics flattened as 'p2.settling_time_2pct'. A fit has one row: its result."
+    )
+    result: dict[str, Any] | None = Field(
+        None, description="A fit's result (estimates, correlation, rms_pct, identifiable, warnings)."
     )
 
 

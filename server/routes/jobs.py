@@ -12,10 +12,12 @@ from pydantic import ValidationError
 from model import ServoParams
 from model.sweeps import apply_case, grid_cases, monte_carlo_cases
 
+from .. import fit_job
 from ..deps import SettingsDep, require_token
 from ..schemas import (
     CasesJob,
     ErrorOut,
+    FitJob,
     JobAccepted,
     JobOut,
     JobRequest,
@@ -55,6 +57,7 @@ def _out(job: dict[str, Any]) -> dict[str, Any]:
         "started": job["started"],
         "finished": job["finished"],
         "error": job["error"],
+        "on_restart": fit_job.ON_RESTART if job["kind"] == "fit" else "resumes the cases without a row",
         "links": _links(job["id"]),
     }
 
@@ -145,6 +148,38 @@ def _expand_cases(req: CasesJob, base: ServoParams, settings: Settings) -> list[
     return out
 
 
+def _submit_fit(request: Request, req: FitJob, base: ServoParams, sc: Any) -> JSONResponse:
+    """A fit job: the data and the free names checked now (422 naming the row, column or name),
+    then one computation queued; its progress counts model evaluations."""
+    from model.fit import DataError, check, read_csv
+
+    try:
+        data = read_csv(req.data)
+    except DataError as exc:
+        fail(["body", "data"], str(exc), None)
+    try:
+        check(data, req.free, base)
+    except DataError as exc:
+        fail(["body", "data"], str(exc), None)
+    except ValueError as exc:
+        fail(["body", "free"], str(exc), req.free)
+    runner = _runner(request)
+    spec = req.model_dump(mode="json")
+    job_id = runner.store.create(
+        "fit", spec, base.model_dump(), sc.model_dump(), [], False, [], total=fit_job.budget(len(req.free))
+    )
+    runner.wake()
+    return _accepted(job_id)
+
+
+def _accepted(job_id: str) -> JSONResponse:
+    return JSONResponse(
+        {"id": job_id, "state": "queued", "links": _links(job_id)},
+        status_code=202,
+        headers={"Location": f"/api/jobs/{job_id}"},
+    )
+
+
 def _expand(
     req: SweepJob | MonteCarloJob | CasesJob, base: ServoParams, settings: Settings
 ) -> list[dict[str, Any]]:
@@ -161,7 +196,7 @@ def _expand(
     status_code=202,
     response_model=JobAccepted,
     responses={422: {"model": ErrorOut}, 401: {"model": ErrorOut}},
-    summary="Submit a sweep, a Monte Carlo or a list of cases",
+    summary="Submit a sweep, a Monte Carlo, a list of cases or a fit",
 )
 def submit(
     request: Request,
@@ -189,6 +224,13 @@ def submit(
                     }
                 },
                 "cases": {"value": {"kind": "cases", "cases": [{"d1": "0.75 mm"}, {"V": "25 mL"}]}},
+                "fit": {
+                    "value": {
+                        "kind": "fit",
+                        "free": ["d1"],
+                        "data": "current [mA],p2 [kPa gauge]\n0,39.65\n5,43.03\n10,46.54\n15,50.15\n20,53.8\n",
+                    }
+                },
             }
         ),
     ],
@@ -197,6 +239,8 @@ def submit(
     their rows persist as they finish."""
     base = build_params(req.preset, req.params)
     sc = build_scenario(req.scenario, settings)
+    if isinstance(req, FitJob):
+        return _submit_fit(request, req, base, sc)
     cases = _expand(req, base, settings)
     most = 10 * settings.max_samples // 601
     if req.with_series and len(cases) > most:
@@ -218,11 +262,7 @@ def submit(
         cases,
     )
     runner.wake()
-    return JSONResponse(
-        {"id": job_id, "state": "queued", "links": _links(job_id)},
-        status_code=202,
-        headers={"Location": f"/api/jobs/{job_id}"},
-    )
+    return _accepted(job_id)
 
 
 @router.get("/api/jobs/{job_id}", response_model=JobOut, responses=NOT_FOUND, summary="State and progress")
@@ -247,6 +287,8 @@ def job_results(
     ``model_version``; CSV: a first comment line, then a header row and one row per case)."""
     job = _get(request, job_id)
     rows = _runner(request).store.rows(job_id, with_series=series and format == "json")
+    if job["kind"] == "fit":
+        return _fit_results(job, rows, format)
     if format == "csv":
         return Response(
             rows_csv(rows),
@@ -255,6 +297,31 @@ def job_results(
         )
     out = _out(job)
     body = {"id": job_id, "state": out["state"], "progress": out["progress"], "rows": rows}
+    return JSONResponse(stamped(body))
+
+
+def _fit_results(job: dict[str, Any], rows: list[dict[str, Any]], format: str) -> Response:
+    """A fit's one row is its result (``result``); its CSV is the table of estimates."""
+    result = rows[0] if rows else None
+    if format == "csv":
+        est = (result or {}).get("estimates", {})
+        table = [
+            {"case": j, "parameter": k, **{c: e[c] for c in ("value", "ci_low", "ci_high", "unit")}}
+            for j, (k, e) in enumerate(est.items())
+        ]
+        return Response(
+            rows_csv(table),
+            media_type="text/csv",
+            headers={"Content-Disposition": f'attachment; filename="job-{job["id"]}.csv"'},
+        )
+    out = _out(job)
+    body = {
+        "id": job["id"],
+        "state": out["state"],
+        "progress": out["progress"],
+        "rows": rows,
+        "result": result,
+    }
     return JSONResponse(stamped(body))
 
 
