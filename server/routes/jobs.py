@@ -228,7 +228,8 @@ def submit(
                     "value": {
                         "kind": "fit",
                         "free": ["d1"],
-                        "data": "current [mA],p2 [kPa gauge]\n0,39.65\n5,43.03\n10,46.54\n15,50.15\n20,53.8\n",
+                        "data": "current [mA],p2 [kPa gauge]\n"
+                        "0,39.65\n5,43.03\n10,46.54\n15,50.15\n20,53.8\n",
                     }
                 },
             }
