@@ -89,27 +89,101 @@ def cmd_static(args: argparse.Namespace) -> None:
         _write(args, series_csv(c.columns, c.units))
 
 
-def cmd_sweep(args: argparse.Namespace) -> None:
-    from model.sweeps import grid_cases, run_study
+def _tolerances(items: list[str] | None) -> dict[str, dict[str, str]]:
+    """``--tol p1=10kPa`` (uniform, half width) and ``--tol T2=normal:5K`` (sigma)."""
+    out: dict[str, dict[str, str]] = {}
+    for name, text in _kv(items, "--tol").items():
+        dist, _, value = text.rpartition(":")
+        if dist in ("", "uniform"):
+            out[name] = {"dist": "uniform", "half_width": value}
+        elif dist == "normal":
+            out[name] = {"dist": "normal", "sigma": value}
+        else:
+            raise ValueError(
+                f"--tol {name}={text}: the distribution is uniform (default) or normal, not {dist!r}"
+            )
+    if not out:
+        raise ValueError("--monte-carlo needs at least one --tol, e.g. --tol p1=10kPa --tol T2=normal:5K")
+    return out
 
-    vary = {k: [x for x in v.split(",") if x] for k, v in _kv(args.vary, "--vary").items()}
-    if not vary:
-        raise ValueError("--vary is required, e.g. --vary d1=0.5mm,0.75mm,1mm")
-    cases = grid_cases(vary)
+
+def _study_cases(args: argparse.Namespace, base: Any) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The cases of ``sweep``: a grid (--vary), Monte Carlo draws, or Saltelli's scheme; and what
+    the output says about them."""
+    from model.sensitivity import runs, saltelli_cases
+    from model.sweeps import grid_cases, monte_carlo_cases
+
+    if args.monte_carlo is None:
+        if args.sensitivity:
+            raise ValueError("--sensitivity goes with --monte-carlo N and --tol")
+        vary = {k: [x for x in v.split(",") if x] for k, v in _kv(args.vary, "--vary").items()}
+        if not vary:
+            raise ValueError(
+                "--vary is required, e.g. --vary d1=0.5mm,0.75mm,1mm (or --monte-carlo N --tol ...)"
+            )
+        return grid_cases(vary), {"vary": vary}
+    if args.vary:
+        raise ValueError("--vary and --monte-carlo are two kinds of study: give one")
+    if args.monte_carlo < 1:
+        raise ValueError(f"--monte-carlo {args.monte_carlo}: the samples must be at least 1")
+    tol = _tolerances(args.tol)
+    info: dict[str, Any] = {"tolerances": tol, "samples": args.monte_carlo, "seed": args.seed}
+    if not args.sensitivity:
+        return monte_carlo_cases(base, tol, args.monte_carlo, args.seed), info
+    n = runs(args.monte_carlo, len(tol))
+    print(
+        f"sensitivity: N(2D+2) = {args.monte_carlo}*(2*{len(tol)}+2) = {n} runs", file=sys.stderr, flush=True
+    )
+    return saltelli_cases(base, tol, args.monte_carlo, args.seed), info
+
+
+def _sensitivity_text(sens: dict[str, Any]) -> str:
+    """The Sobol indices as a table per output, most important tolerance first."""
+    lines = [f"{sens['runs']} runs, {sens['base_samples']} base samples"]
+    for name in (k for k, v in sens.items() if isinstance(v, dict)):
+        res = sens[name]
+        lines.append(f"{name} ({res['column']}):")
+        if res.get("note"):
+            lines.append(f"  note: {res['note']}")
+        if res["ST"] is None:
+            lines.append(f"  no indices: {res['reason']}")
+            continue
+        lines.append(f"  {'parameter':<10} {'S1':>8} {'+-':>7} {'ST':>8} {'+-':>7}")
+        for p in res["ranking"]:
+            s1, st = (
+                f"{res['S1'][p]:8.3f} {res['S1_conf'][p]:7.3f}",
+                f"{res['ST'][p]:8.3f} {res['ST_conf'][p]:7.3f}",
+            )
+            lines.append(f"  {p:<10} {s1} {st}")
+    return "\n".join(lines)
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from model.sensitivity import OUTPUTS, indices
+    from model.sweeps import run_study
+
     hold = [h for h in (args.hold or []) if h]
     for h in hold:
         if h != "n":
             raise ValueError(f"--hold {h}: only n can be held (by scaling d2)")
+    outputs = [o for o in (args.sensitivity or "").split(",") if o]
+    for o in outputs:
+        if o not in OUTPUTS:
+            raise ValueError(f"--sensitivity {o}: not an output; allowed: {', '.join(OUTPUTS)}")
     base, sc = _params(args), _scenario(args)
+    cases, info = _study_cases(args, base)
     workers = args.workers or os.cpu_count() or 1
     rows = run_study(base, sc, cases, hold=hold, workers=workers)
+    sens = indices(base, info["tolerances"], rows, outputs, seed=args.seed) if outputs else None
     if args.format == "json":
-        _write(
-            args,
-            json.dumps(
-                stamped(jsonable({"vary": vary, "hold": hold, "scenario": sc.model_dump(), "rows": rows}))
-            ),
-        )
+        body = {**info, "hold": hold, "scenario": sc.model_dump(), "rows": rows}
+        if sens is not None:
+            body["sensitivity"] = sens
+        _write(args, json.dumps(stamped(jsonable(body))))
+    elif args.format == "text":
+        if sens is None:
+            raise ValueError("--format text shows the sensitivity table: give --sensitivity")
+        _write(args, _sensitivity_text(jsonable(sens)))
     else:
         _write(args, rows_csv(rows))
 
@@ -309,9 +383,33 @@ def build_parser() -> argparse.ArgumentParser:
     _common(sp)
     _scenario_args(sp)
     sp.add_argument("--vary", action="append", metavar="NAME=V1,V2,...", help="several make a grid")
+    sp.add_argument(
+        "--monte-carlo",
+        dest="monte_carlo",
+        type=int,
+        metavar="N",
+        help="N random draws about the base, one per --tol (with --sensitivity: N base samples)",
+    )
+    sp.add_argument(
+        "--tol",
+        action="append",
+        metavar="NAME=[normal:]VALUE",
+        help="a tolerance: --tol p1=10kPa (uniform half width), --tol T2=normal:5K (sigma)",
+    )
+    sp.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    sp.add_argument(
+        "--sensitivity",
+        nargs="?",
+        const="response_time,final_angle,overshoot",
+        metavar="OUTPUTS",
+        help="Sobol indices (SALib) of these outputs (default all: response_time,final_angle,overshoot); "
+        "Saltelli's scheme makes N(2D+2) runs",
+    )
     sp.add_argument("--hold", action="append", metavar="n", help="keep n by scaling d2")
     sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    sp.add_argument("--format", choices=["json", "csv"], default="csv")
+    sp.add_argument(
+        "--format", choices=["json", "csv", "text"], default="csv", help="text: the sensitivity table"
+    )
     sp.set_defaults(func=cmd_sweep)
 
     sp = sub.add_parser("fit", help="fit parameters to test data (a time series or a static curve)")

@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchem
 from model import Scenario, ServoParams
 from model.metrics import REASONS
 from model.params import PRESETS, field_meta
+from model.sensitivity import OutputName
 
 _CACHE: dict[type[BaseModel], type[BaseModel]] = {}
 
@@ -204,9 +205,18 @@ class MonteCarloJob(_JobBase):
     """Random draws of parameters about the base."""
 
     kind: Literal["monte_carlo"]
-    samples: int = Field(..., ge=1, description="Number of draws; limited by the server.")
+    samples: int = Field(
+        ..., ge=1, description="Number of draws; with sensitivity, N base samples (N(2D+2) runs)."
+    )
     seed: int = Field(0, ge=0, le=2**63 - 1)
     tolerances: dict[str, Tolerance]
+    sensitivity: list[OutputName] | None = Field(
+        None,
+        min_length=1,
+        description="Sobol indices (first-order and total, SALib) of these outputs: the cases "
+        "follow Saltelli's scheme, N(2D+2) runs for samples = N and D tolerances (the 202 states "
+        "the runs); the results carry a 'sensitivity' table.",
+    )
 
 
 class CasesJob(_JobBase):
@@ -260,6 +270,7 @@ class JobOut(BaseModel):
 class JobAccepted(BaseModel):
     id: str
     state: JobState
+    runs: int | None = Field(None, description="The runs the job will make (a Monte Carlo's N(2D+2)).")
     links: dict[str, str] = Field(default_factory=dict)
 
 
@@ -275,6 +286,11 @@ class JobResults(BaseModel):
     )
     result: dict[str, Any] | None = Field(
         None, description="A fit's result (estimates, correlation, rms_pct, identifiable, warnings)."
+    )
+    sensitivity: dict[str, Any] | None = Field(
+        None,
+        description="A Monte Carlo's Sobol indices by output (S1, ST, their confidence, the ranking by "
+        "ST, the runs used and left out), once the job is done; else a reason.",
     )
 
 

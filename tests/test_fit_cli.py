@@ -51,3 +51,29 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, free, says):
     out = cli("fit", str(path), "--free", free)
     assert out.returncode == 2
     assert says in out.stderr and out.stderr.count("\n") == 1
+
+
+def test_sweep_monte_carlo_sensitivity_states_runs_and_gives_indices():
+    out = cli(
+        *("sweep", "--monte-carlo", "4", "--tol", "p1=5kPa", "--tol", "Fc=normal:0.5N"),
+        *("--sensitivity", "final_angle,response_time", "--t-end", "1", "--format", "json", "--workers", "1"),
+    )
+    assert out.returncode == 0, out.stderr
+    assert "N(2D+2) = 4*(2*2+2) = 24 runs" in out.stderr
+    d = json.loads(out.stdout)
+    assert len(d["rows"]) == 24 and d["sensitivity"]["parameters"] == ["p1", "Fc"]
+    assert sorted(d["sensitivity"]["final_angle"]["ranking"]) == ["Fc", "p1"]
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (("--monte-carlo", "4"), "needs at least one --tol"),
+        (("--monte-carlo", "4", "--tol", "p1=beta:5kPa"), "uniform (default) or normal"),
+        (("--monte-carlo", "4", "--tol", "p1=5kPa", "--sensitivity", "speed"), "--sensitivity speed"),
+        (("--vary", "d1=1mm", "--sensitivity"), "goes with --monte-carlo"),
+    ],
+)
+def test_sweep_monte_carlo_bad_options(args, says):
+    out = cli("sweep", *args)
+    assert out.returncode == 2 and says in out.stderr, out.stderr

@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import ValidationError
 
 from model import ServoParams
+from model.sensitivity import indices, runs, saltelli_cases
 from model.sweeps import apply_case, grid_cases, monte_carlo_cases
 
 from .. import fit_job
@@ -25,7 +26,7 @@ from ..schemas import (
     MonteCarloJob,
     SweepJob,
 )
-from ..serialize import rows_csv, stamped
+from ..serialize import jsonable, rows_csv, stamped
 from ..settings import Settings
 from ..validation import build_params, build_scenario, fail, raise_from
 
@@ -120,16 +121,21 @@ def _expand_monte_carlo(req: MonteCarloJob, base: ServoParams, settings: Setting
                 f"tolerances.{name} is not a numeric parameter",
                 name,
             )
-    try:
-        cases = monte_carlo_cases(
-            base,
-            {k: t.model_dump(exclude_none=True) for k, t in req.tolerances.items()},
-            req.samples,
-            req.seed,
+    tolerances = {k: t.model_dump(exclude_none=True) for k, t in req.tolerances.items()}
+    if req.sensitivity:
+        n = runs(req.samples, len(req.tolerances))
+        _limit(
+            n,
+            ["body", "samples"],
+            f"samples = {req.samples} base samples with {len(req.tolerances)} tolerances make N(2D+2)",
+            settings,
         )
+    try:
+        if req.sensitivity:
+            return saltelli_cases(base, tolerances, req.samples, req.seed)
+        return monte_carlo_cases(base, tolerances, req.samples, req.seed)
     except ValueError as exc:
         raise_from(exc, ["body", "tolerances"])
-    return cases
 
 
 def _expand_cases(req: CasesJob, base: ServoParams, settings: Settings) -> list[dict[str, Any]]:
@@ -172,9 +178,9 @@ def _submit_fit(request: Request, req: FitJob, base: ServoParams, sc: Any) -> JS
     return _accepted(job_id)
 
 
-def _accepted(job_id: str) -> JSONResponse:
+def _accepted(job_id: str, n_runs: int | None = None) -> JSONResponse:
     return JSONResponse(
-        {"id": job_id, "state": "queued", "links": _links(job_id)},
+        {"id": job_id, "state": "queued", "runs": n_runs, "links": _links(job_id)},
         status_code=202,
         headers={"Location": f"/api/jobs/{job_id}"},
     )
@@ -263,7 +269,7 @@ def submit(
         cases,
     )
     runner.wake()
-    return _accepted(job_id)
+    return _accepted(job_id, len(cases))
 
 
 @router.get("/api/jobs/{job_id}", response_model=JobOut, responses=NOT_FOUND, summary="State and progress")
@@ -298,7 +304,29 @@ def job_results(
         )
     out = _out(job)
     body = {"id": job_id, "state": out["state"], "progress": out["progress"], "rows": rows}
+    if job["kind"] == "monte_carlo":
+        body["sensitivity"] = _sensitivity(request, job, rows)
     return JSONResponse(stamped(body))
+
+
+def _sensitivity(request: Request, job: dict[str, Any], rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """A Monte Carlo's Sobol indices from its rows, once it is done (else a reason); None for a
+    Monte Carlo without the sensitivity option."""
+    spec = _runner(request).store.load(job["id"]) or {}
+    req = spec.get("request", {})
+    if not req.get("sensitivity"):
+        return None
+    if job["state"] != "done":
+        return {"reason": f"the indices need every run: the job is {job['state']}"}
+    tolerances = {k: {a: v for a, v in t.items() if v is not None} for k, t in req["tolerances"].items()}
+    try:
+        return jsonable(
+            indices(
+                ServoParams(**spec["base"]), tolerances, rows, req["sensitivity"], seed=req.get("seed", 0)
+            )
+        )
+    except ValueError as exc:
+        return {"reason": str(exc)}
 
 
 def _fit_results(job: dict[str, Any], rows: list[dict[str, Any]], format: str) -> Response:
