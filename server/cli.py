@@ -13,7 +13,7 @@ from typing import Any, get_args
 
 from pydantic import ValidationError
 
-from .serialize import error_line, jsonable, mat_bytes, result_payload, rows_csv, series_csv, stamped
+from .serialize import error_line, jsonable, result_mat, result_payload, rows_csv, series_csv, stamped
 
 
 def _kv(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -76,7 +76,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     else:
         if not args.output:
             raise ValueError("--format mat writes a binary file: give -o FILE.mat")
-        _write(args, mat_bytes({"t": r.t, **r.series}, {k: m.to_dict() for k, m in r.metrics.items()}))
+        _write(args, result_mat(r))
 
 
 def cmd_static(args: argparse.Namespace) -> None:

@@ -6,7 +6,7 @@ export (bumped when a key or a column is renamed, moved or removed), and
 ``format_version`` and ``model_version``; CSV as a first comment line
 ``# apu-servo format_version=1 model_version=2`` (``pandas.read_csv(..., comment="#")`` and
 ``numpy.loadtxt`` skip it); a MAT file as the scalar variables ``format_version`` and
-``model_version``.
+``model_version``, beside its ``units``, ``params`` and ``scenario`` structs.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ __all__ = [
     "error_line",
     "jsonable",
     "mat_bytes",
+    "result_mat",
     "result_payload",
     "rows_csv",
     "series_csv",
@@ -126,18 +127,52 @@ def rows_csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def mat_bytes(series: dict[str, Any], metrics: dict[str, Any] | None = None) -> bytes:
-    """A MATLAB .mat file (v5): one variable per series, a ``metrics`` struct and the scalars
-    ``format_version`` and ``model_version``."""
+def mat_bytes(
+    series: dict[str, Any],
+    metrics: dict[str, Any] | None = None,
+    *,
+    units: dict[str, str] | None = None,
+    params: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
+) -> bytes:
+    """A MATLAB .mat file (v5): one variable per series, the scalars ``format_version`` and
+    ``model_version``, and the structs ``metrics``, ``units`` (each series's SI unit),
+    ``display_units``, ``params`` (SI, what produced the run) with ``param_units``, and ``scenario``
+    (SI). Nulls are NaN (an absent text is ''), nested dicts are nested structs, lists of
+    dicts are struct arrays."""
     from scipy.io import savemat
 
     data: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in series.items()}
     data.update(versions())
     if metrics:
         data["metrics"] = {s: _mat_struct(m) for s, m in metrics.items()}
+    if units is not None:
+        data["units"] = {k: units.get(k, "") for k in series}
+        data["display_units"] = {k: SERIES[k][1] if k in SERIES else units.get(k, "") for k in series}
+    if params is not None:
+        data["params"] = _mat_value(params)
+        data["param_units"] = {
+            k: str(field_meta(ServoParams, k).get("unit", ""))
+            for k in params
+            if k in ServoParams.model_fields
+        }
+    if scenario is not None:
+        data["scenario"] = _mat_value(scenario)
     buf = io.BytesIO()
     savemat(buf, data, do_compression=True)  # type: ignore[arg-type]  # scipy writes file objects too
     return buf.getvalue()
+
+
+def result_mat(result: Any, names: list[str] | None = None) -> bytes:
+    """A simulation as a MAT file (:func:`mat_bytes`) with its units, params and scenario."""
+    names = list(result.series) if names is None else [n for n in names if n != "t"]
+    return mat_bytes(
+        {"t": result.t, **{k: result.series[k] for k in names}},
+        {k: m.to_dict() for k, m in result.metrics.items()},
+        units=result.units,
+        params=None if result.params is None else result.params.model_dump(),
+        scenario=None if result.scenario is None else result.scenario.model_dump(mode="json"),
+    )
 
 
 def _mat_struct(m: dict[str, Any]) -> dict[str, Any]:
@@ -151,6 +186,25 @@ def _mat_struct(m: dict[str, Any]) -> dict[str, Any]:
         else:
             out[k] = v
     return out
+
+
+def _mat_value(v: Any) -> Any:
+    """A JSON-like value as savemat writes it: dict -> struct, list of dicts -> struct array,
+    None -> NaN, numbers and text as they are."""
+    if isinstance(v, dict):
+        return {str(k): _mat_value(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        if v and all(isinstance(x, dict) for x in v):
+            arr = np.empty(len(v), dtype=object)
+            for j, x in enumerate(v):
+                arr[j] = _mat_value(x)
+            return arr
+        if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            return np.asarray(v, dtype=float)
+        return np.asarray([_mat_value(x) for x in v], dtype=object)
+    if v is None:
+        return np.nan
+    return v
 
 
 def result_payload(result: Any, series: list[str] | None = None) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from model.system import Simulation, iter_simulation
 
 from ..deps import LimiterDep, SettingsDep, get_limiter
 from ..schemas import ErrorOut, SimulateOut, SimulateRequest, StreamRequest
-from ..serialize import jsonable, mat_bytes, result_payload, series_csv
+from ..serialize import jsonable, result_mat, result_payload, series_csv
 from ..settings import Settings
 from ..validation import (
     StreamOver,
@@ -100,7 +100,8 @@ def simulate_route(
 ) -> Response:
     """Simulate and return the series (SI), their units and display units, and the step metrics
     of p2, y and theta. ``?format=csv`` gives one column per series with units in the header;
-    ``?format=mat`` a MATLAB file with one variable per series and a ``metrics`` struct;
+    ``?format=mat`` a MATLAB file with one variable per series and the structs ``metrics``,
+    ``units``, ``params`` and ``scenario``;
     ``?format=ndjson`` one JSON object per sample (``{"t": ..., "p2": ...}``), SI. The JSON's
     ``run`` is the reference of the run in the server's run cache, which the 3D scene shows."""
     prep = prepare(req, settings)
@@ -130,9 +131,8 @@ def simulate_route(
             media_type="text/csv",
             headers={"Content-Disposition": 'attachment; filename="simulation.csv"'},
         )
-    metrics = {k: m.to_dict() for k, m in r.metrics.items()}
     return Response(
-        mat_bytes(cols, metrics),
+        result_mat(r, names),
         media_type="application/x-matlab-data",
         headers={"Content-Disposition": 'attachment; filename="simulation.mat"'},
     )
