@@ -1,4 +1,4 @@
-"""The ``apu-servo`` command line: serve, simulate, static, sweep, fit, params, reproduce.
+"""The ``apu-servo`` command line: serve, simulate, static, sweep, fit, fmu, params, reproduce.
 
 Bad input exits with status 2 and one line on stderr naming the field, the value and the range.
 """
@@ -9,6 +9,7 @@ import argparse
 import json
 import os
 import sys
+from pathlib import Path
 from typing import Any, get_args
 
 from pydantic import ValidationError
@@ -223,6 +224,21 @@ def cmd_fit(args: argparse.Namespace) -> None:
         _write(args, _fit_text(out))
 
 
+def cmd_fmu(args: argparse.Namespace) -> None:
+    from model.units import UnitError, to_si
+
+    from .fmu import build_fmu
+
+    if not args.output:
+        raise ValueError("fmu writes a binary file: give -o FILE.fmu")
+    try:
+        current = to_si(args.current, "A") if args.current is not None else 0.0
+    except UnitError as exc:
+        raise ValueError(f"--current: {exc}") from None
+    path = build_fmu(_params(args), Path(args.output), current)
+    print(f"wrote {path} (FMI 2.0 co-simulation; the target needs a Python with apu-servo installed)")
+
+
 def params_listing() -> dict[str, Any]:
     """Every parameter from its one home (:func:`model.params.parameter_table`) with each preset's value.
 
@@ -419,6 +435,15 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_args(sp)
     sp.add_argument("--format", choices=["json", "text"], default="json")
     sp.set_defaults(func=cmd_fit)
+
+    sp = sub.add_parser("fmu", help="write an FMI 2.0 co-simulation FMU of the model (inputs current, p1)")
+    sp.add_argument("--preset", default="paper", help="paper (default) or physical")
+    sp.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="override a parameter: --set d1=0.75mm"
+    )
+    sp.add_argument("--current", help="start value of the current input, e.g. 30mA (default 0)")
+    sp.add_argument("-o", "--output", required=True, help="the FMU file, e.g. apu_servo.fmu")
+    sp.set_defaults(func=cmd_fmu)
 
     sp = sub.add_parser("params", help="every parameter: units, range, group, choices, preset values")
     sp.add_argument("--format", choices=["text", "json"], default="text")
