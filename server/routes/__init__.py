@@ -1,6 +1,6 @@
 """One router per resource."""
 
-from . import health, jobs, linearize, live, params, simulate, static
+from . import fmu, health, jobs, linearize, live, params, simulate, static
 
 ROUTERS = [
     health.router,
@@ -9,5 +9,6 @@ ROUTERS = [
     static.router,
     linearize.router,
     jobs.router,
+    fmu.router,
     live.router,
 ]
