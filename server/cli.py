@@ -171,17 +171,27 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     for o in outputs:
         if o not in OUTPUTS:
             raise ValueError(f"--sensitivity {o}: not an output; allowed: {', '.join(OUTPUTS)}")
+    fmt = args.format or ("text" if outputs else "csv")
+    if fmt == "csv" and outputs:
+        raise ValueError(
+            "--format csv has no room for the indices: use --format json or text with --sensitivity"
+        )
     base, sc = _params(args), _scenario(args)
     cases, info = _study_cases(args, base)
     workers = args.workers or os.cpu_count() or 1
     rows = run_study(base, sc, cases, hold=hold, workers=workers)
     sens = indices(base, info["tolerances"], rows, outputs, seed=args.seed) if outputs else None
-    if args.format == "json":
+    fmt = args.format or ("text" if sens is not None else "csv")
+    if fmt == "csv" and sens is not None:
+        raise ValueError(
+            "--format csv has no room for the indices: use --format json or text with --sensitivity"
+        )
+    if fmt == "json":
         body = {**info, "hold": hold, "scenario": sc.model_dump(), "rows": rows}
         if sens is not None:
             body["sensitivity"] = sens
         _write(args, json.dumps(stamped(jsonable(body))))
-    elif args.format == "text":
+    elif fmt == "text":
         if sens is None:
             raise ValueError("--format text shows the sensitivity table: give --sensitivity")
         _write(args, _sensitivity_text(jsonable(sens)))
@@ -424,7 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--hold", action="append", metavar="n", help="keep n by scaling d2")
     sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     sp.add_argument(
-        "--format", choices=["json", "csv", "text"], default="csv", help="text: the sensitivity table"
+        "--format",
+        choices=["json", "csv", "text"],
+        default=None,
+        help="csv (default): the rows; json: rows and indices; text (default with --sensitivity): the table",
     )
     sp.set_defaults(func=cmd_sweep)
 
