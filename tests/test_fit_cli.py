@@ -72,7 +72,10 @@ def test_sweep_monte_carlo_sensitivity_states_runs_and_gives_indices():
         (("--monte-carlo", "4", "--tol", "p1=beta:5kPa"), "uniform (default) or normal"),
         (("--monte-carlo", "4", "--tol", "p1=5kPa", "--sensitivity", "speed"), "--sensitivity speed"),
         (("--vary", "d1=1mm", "--sensitivity"), "goes with --monte-carlo"),
-        (("--monte-carlo", "4", "--tol", "p1=5kPa", "--sensitivity", "--format", "csv"), "no room for the indices"),
+        (
+            ("--monte-carlo", "4", "--tol", "p1=5kPa", "--sensitivity", "--format", "csv"),
+            "no room for the indices",
+        ),
     ],
 )
 def test_sweep_monte_carlo_bad_options(args, says):
