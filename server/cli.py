@@ -1,4 +1,4 @@
-"""The ``apu-servo`` command line: serve, simulate, static, sweep, params, reproduce.
+"""The ``apu-servo`` command line: serve, simulate, static, sweep, fit, fmu, params, reproduce.
 
 Bad input exits with status 2 and one line on stderr naming the field, the value and the range.
 """
@@ -9,11 +9,12 @@ import argparse
 import json
 import os
 import sys
+from pathlib import Path
 from typing import Any, get_args
 
 from pydantic import ValidationError
 
-from .serialize import error_line, jsonable, mat_bytes, result_payload, rows_csv, series_csv, stamped
+from .serialize import error_line, jsonable, result_mat, result_payload, rows_csv, series_csv, stamped
 
 
 def _kv(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -76,7 +77,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     else:
         if not args.output:
             raise ValueError("--format mat writes a binary file: give -o FILE.mat")
-        _write(args, mat_bytes({"t": r.t, **r.series}, {k: m.to_dict() for k, m in r.metrics.items()}))
+        _write(args, result_mat(r))
 
 
 def cmd_static(args: argparse.Namespace) -> None:
@@ -89,29 +90,163 @@ def cmd_static(args: argparse.Namespace) -> None:
         _write(args, series_csv(c.columns, c.units))
 
 
-def cmd_sweep(args: argparse.Namespace) -> None:
-    from model.sweeps import grid_cases, run_study
+def _tolerances(items: list[str] | None) -> dict[str, dict[str, str]]:
+    """``--tol p1=10kPa`` (uniform, half width) and ``--tol T2=normal:5K`` (sigma)."""
+    out: dict[str, dict[str, str]] = {}
+    for name, text in _kv(items, "--tol").items():
+        dist, _, value = text.rpartition(":")
+        if dist in ("", "uniform"):
+            out[name] = {"dist": "uniform", "half_width": value}
+        elif dist == "normal":
+            out[name] = {"dist": "normal", "sigma": value}
+        else:
+            raise ValueError(
+                f"--tol {name}={text}: the distribution is uniform (default) or normal, not {dist!r}"
+            )
+    if not out:
+        raise ValueError("--monte-carlo needs at least one --tol, e.g. --tol p1=10kPa --tol T2=normal:5K")
+    return out
 
-    vary = {k: [x for x in v.split(",") if x] for k, v in _kv(args.vary, "--vary").items()}
-    if not vary:
-        raise ValueError("--vary is required, e.g. --vary d1=0.5mm,0.75mm,1mm")
-    cases = grid_cases(vary)
+
+def _study_cases(args: argparse.Namespace, base: Any) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The cases of ``sweep``: a grid (--vary), Monte Carlo draws, or Saltelli's scheme; and what
+    the output says about them."""
+    from model.sensitivity import runs, saltelli_cases
+    from model.sweeps import grid_cases, monte_carlo_cases
+
+    if args.monte_carlo is None:
+        if args.sensitivity:
+            raise ValueError("--sensitivity goes with --monte-carlo N and --tol")
+        vary = {k: [x for x in v.split(",") if x] for k, v in _kv(args.vary, "--vary").items()}
+        if not vary:
+            raise ValueError(
+                "--vary is required, e.g. --vary d1=0.5mm,0.75mm,1mm (or --monte-carlo N --tol ...)"
+            )
+        return grid_cases(vary), {"vary": vary}
+    if args.vary:
+        raise ValueError("--vary and --monte-carlo are two kinds of study: give one")
+    if args.monte_carlo < 1:
+        raise ValueError(f"--monte-carlo {args.monte_carlo}: the samples must be at least 1")
+    tol = _tolerances(args.tol)
+    info: dict[str, Any] = {"tolerances": tol, "samples": args.monte_carlo, "seed": args.seed}
+    if not args.sensitivity:
+        return monte_carlo_cases(base, tol, args.monte_carlo, args.seed), info
+    n = runs(args.monte_carlo, len(tol))
+    print(
+        f"sensitivity: N(2D+2) = {args.monte_carlo}*(2*{len(tol)}+2) = {n} runs", file=sys.stderr, flush=True
+    )
+    return saltelli_cases(base, tol, args.monte_carlo, args.seed), info
+
+
+def _sensitivity_text(sens: dict[str, Any]) -> str:
+    """The Sobol indices as a table per output, most important tolerance first."""
+    lines = [f"{sens['runs']} runs, {sens['base_samples']} base samples"]
+    for name in (k for k, v in sens.items() if isinstance(v, dict)):
+        res = sens[name]
+        lines.append(f"{name} ({res['column']}):")
+        if res.get("note"):
+            lines.append(f"  note: {res['note']}")
+        if res["ST"] is None:
+            lines.append(f"  no indices: {res['reason']}")
+            continue
+        lines.append(f"  {'parameter':<10} {'S1':>8} {'+-':>7} {'ST':>8} {'+-':>7}")
+        for p in res["ranking"]:
+            s1, st = (
+                f"{res['S1'][p]:8.3f} {res['S1_conf'][p]:7.3f}",
+                f"{res['ST'][p]:8.3f} {res['ST_conf'][p]:7.3f}",
+            )
+            lines.append(f"  {p:<10} {s1} {st}")
+    return "\n".join(lines)
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from model.sensitivity import OUTPUTS, indices
+    from model.sweeps import run_study
+
     hold = [h for h in (args.hold or []) if h]
     for h in hold:
         if h != "n":
             raise ValueError(f"--hold {h}: only n can be held (by scaling d2)")
+    outputs = [o for o in (args.sensitivity or "").split(",") if o]
+    for o in outputs:
+        if o not in OUTPUTS:
+            raise ValueError(f"--sensitivity {o}: not an output; allowed: {', '.join(OUTPUTS)}")
+    fmt = args.format or ("text" if outputs else "csv")
+    if fmt == "csv" and outputs:
+        raise ValueError(
+            "--format csv has no room for the indices: use --format json or text with --sensitivity"
+        )
     base, sc = _params(args), _scenario(args)
+    cases, info = _study_cases(args, base)
     workers = args.workers or os.cpu_count() or 1
     rows = run_study(base, sc, cases, hold=hold, workers=workers)
-    if args.format == "json":
-        _write(
-            args,
-            json.dumps(
-                stamped(jsonable({"vary": vary, "hold": hold, "scenario": sc.model_dump(), "rows": rows}))
-            ),
+    sens = indices(base, info["tolerances"], rows, outputs, seed=args.seed) if outputs else None
+    fmt = args.format or ("text" if sens is not None else "csv")
+    if fmt == "csv" and sens is not None:
+        raise ValueError(
+            "--format csv has no room for the indices: use --format json or text with --sensitivity"
         )
+    if fmt == "json":
+        body = {**info, "hold": hold, "scenario": sc.model_dump(), "rows": rows}
+        if sens is not None:
+            body["sensitivity"] = sens
+        _write(args, json.dumps(stamped(jsonable(body))))
+    elif fmt == "text":
+        if sens is None:
+            raise ValueError("--format text shows the sensitivity table: give --sensitivity")
+        _write(args, _sensitivity_text(jsonable(sens)))
     else:
         _write(args, rows_csv(rows))
+
+
+def _fit_text(out: dict[str, Any]) -> str:
+    """A fit's estimates, intervals, correlation and residual as a short text report."""
+    lines = [f"{'name':<8} {'value':>12} {'95% interval':>27}  unit"]
+    for name, e in out["estimates"].items():
+        ci = "-" if e["ci_low"] is None else f"{e['ci_low']:.6g} .. {e['ci_high']:.6g}"
+        lines.append(f"{name:<8} {e['value']:>12.6g} {ci:>27}  {e['unit']}")
+    names = list(out["estimates"])
+    lines.append("correlation:")
+    for name, row in zip(names, out["correlation"], strict=True):
+        lines.append(f"  {name:<8}" + "".join("       -" if c is None else f"{c:+8.3f}" for c in row))
+    lines.append(
+        f"residual RMS: {out['rms_pct']:.3g} % of the range (initial {out['rms_pct_initial']:.3g} %)"
+    )
+    lines.append(f"identifiable: {'yes' if out['identifiable'] else 'no'}")
+    lines += [f"warning: {w}" for w in out["warnings"]]
+    return "\n".join(lines)
+
+
+def cmd_fit(args: argparse.Namespace) -> None:
+    from model.fit import fit, read_csv
+
+    try:
+        with open(args.data) as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ValueError(f"{args.data}: cannot read the data ({exc.strerror})") from None
+    free = [f.strip() for f in (args.free or "").split(",") if f.strip()]
+    data = read_csv(text)
+    out = jsonable(fit(data, free, _params(args), _scenario(args)).to_dict())
+    if args.format == "json":
+        _write(args, json.dumps(stamped(out)))
+    else:
+        _write(args, _fit_text(out))
+
+
+def cmd_fmu(args: argparse.Namespace) -> None:
+    from model.units import UnitError, to_si
+
+    from .fmu import build_fmu
+
+    if not args.output:
+        raise ValueError("fmu writes a binary file: give -o FILE.fmu")
+    try:
+        current = to_si(args.current, "A") if args.current is not None else 0.0
+    except UnitError as exc:
+        raise ValueError(f"--current: {exc}") from None
+    path = build_fmu(_params(args), Path(args.output), current)
+    print(f"wrote {path} (FMI 2.0 co-simulation; the target needs a Python with apu-servo installed)")
 
 
 def params_listing() -> dict[str, Any]:
@@ -271,10 +406,54 @@ def build_parser() -> argparse.ArgumentParser:
     _common(sp)
     _scenario_args(sp)
     sp.add_argument("--vary", action="append", metavar="NAME=V1,V2,...", help="several make a grid")
+    sp.add_argument(
+        "--monte-carlo",
+        dest="monte_carlo",
+        type=int,
+        metavar="N",
+        help="N random draws about the base, one per --tol (with --sensitivity: N base samples)",
+    )
+    sp.add_argument(
+        "--tol",
+        action="append",
+        metavar="NAME=[normal:]VALUE",
+        help="a tolerance: --tol p1=10kPa (uniform half width), --tol T2=normal:5K (sigma)",
+    )
+    sp.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    sp.add_argument(
+        "--sensitivity",
+        nargs="?",
+        const="response_time,final_angle,overshoot",
+        metavar="OUTPUTS",
+        help="Sobol indices (SALib) of these outputs (default all: response_time,final_angle,overshoot); "
+        "Saltelli's scheme makes N(2D+2) runs",
+    )
     sp.add_argument("--hold", action="append", metavar="n", help="keep n by scaling d2")
     sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    sp.add_argument("--format", choices=["json", "csv"], default="csv")
+    sp.add_argument(
+        "--format",
+        choices=["json", "csv", "text"],
+        default=None,
+        help="csv (default): the rows; json: rows and indices; text (default with --sensitivity): the table",
+    )
     sp.set_defaults(func=cmd_sweep)
+
+    sp = sub.add_parser("fit", help="fit parameters to test data (a time series or a static curve)")
+    sp.add_argument("data", help="CSV: t plus any of p2, y, theta, current; or current,p2; or p2,theta")
+    sp.add_argument("--free", required=True, help="parameters to fit, e.g. C1,Fc,By (bounds: their ranges)")
+    _common(sp)
+    _scenario_args(sp)
+    sp.add_argument("--format", choices=["json", "text"], default="json")
+    sp.set_defaults(func=cmd_fit)
+
+    sp = sub.add_parser("fmu", help="write an FMI 2.0 co-simulation FMU of the model (inputs current, p1)")
+    sp.add_argument("--preset", default="paper", help="paper (default) or physical")
+    sp.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="override a parameter: --set d1=0.75mm"
+    )
+    sp.add_argument("--current", help="start value of the current input, e.g. 30mA (default 0)")
+    sp.add_argument("-o", "--output", required=True, help="the FMU file, e.g. apu_servo.fmu")
+    sp.set_defaults(func=cmd_fmu)
 
     sp = sub.add_parser("params", help="every parameter: units, range, group, choices, preset values")
     sp.add_argument("--format", choices=["text", "json"], default="text")

@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchem
 from model import Scenario, ServoParams
 from model.metrics import REASONS
 from model.params import PRESETS, field_meta
+from model.sensitivity import OutputName
 
 _CACHE: dict[type[BaseModel], type[BaseModel]] = {}
 
@@ -212,9 +213,18 @@ class MonteCarloJob(_JobBase):
     """Random draws of parameters about the base."""
 
     kind: Literal["monte_carlo"]
-    samples: int = Field(..., ge=1, description="Number of draws; limited by the server.")
+    samples: int = Field(
+        ..., ge=1, description="Number of draws; with sensitivity, N base samples (N(2D+2) runs)."
+    )
     seed: int = Field(0, ge=0, le=2**63 - 1)
     tolerances: dict[str, Tolerance]
+    sensitivity: list[OutputName] | None = Field(
+        None,
+        min_length=1,
+        description="Sobol indices (first-order and total, SALib) of these outputs: the cases "
+        "follow Saltelli's scheme, N(2D+2) runs for samples = N and D tolerances (the 202 states "
+        "the runs); the results carry a 'sensitivity' table.",
+    )
 
 
 class CasesJob(_JobBase):
@@ -224,7 +234,20 @@ class CasesJob(_JobBase):
     cases: list[dict[str, Number]] = Field(..., min_length=1)
 
 
-JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob, Field(discriminator="kind")]
+class FitJob(_JobBase):
+    """Fit parameters to test data: one computation, which starts again from the beginning if the
+    server restarts while it runs (hold and with_series do not apply)."""
+
+    kind: Literal["fit"]
+    data: str = Field(
+        ...,
+        description="The test data as CSV text, units in the headers ('t [s],p2 [Pa],theta [rad]'): "
+        "t plus any of p2, y, theta, current; or current and p2; or p2 and theta (static curves).",
+    )
+    free: list[str] = Field(..., min_length=1, description="Parameters to fit, e.g. ['C1', 'Fc', 'By'].")
+
+
+JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob | FitJob, Field(discriminator="kind")]
 
 JobState = Literal["queued", "running", "done", "failed", "cancelled"]
 
@@ -253,6 +276,11 @@ class JobOut(BaseModel):
     server: str | None = Field(
         None, description="The id of the server that holds the job's lease now (none when not running)."
     )
+    on_restart: str | None = Field(
+        None,
+        description="What a server restart does to the job: a job of cases resumes the cases without "
+        "a row; a job that is one computation (a fit) starts again from the beginning.",
+    )
     links: dict[str, str] = Field(default_factory=dict)
 
 
@@ -266,6 +294,7 @@ class JobList(BaseModel):
 class JobAccepted(BaseModel):
     id: str
     state: JobState
+    runs: int | None = Field(None, description="The runs the job will make (a Monte Carlo's N(2D+2)).")
     links: dict[str, str] = Field(default_factory=dict)
 
 
@@ -277,7 +306,15 @@ class JobResults(BaseModel):
     progress: Progress
     rows: list[dict[str, Any]] = Field(
         description="One row per finished case, in case order: the case's values, ok, error and "
-        "the metrics flattened as 'p2.settling_time_2pct'."
+        "the metrics flattened as 'p2.settling_time_2pct'. A fit has one row: its result."
+    )
+    result: dict[str, Any] | None = Field(
+        None, description="A fit's result (estimates, correlation, rms_pct, identifiable, warnings)."
+    )
+    sensitivity: dict[str, Any] | None = Field(
+        None,
+        description="A Monte Carlo's Sobol indices by output (S1, ST, their confidence, the ranking by "
+        "ST, the runs used and left out), once the job is done; else a reason.",
     )
 
 

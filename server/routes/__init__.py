@@ -7,7 +7,7 @@ does every websocket of ``SOCKETS``, which checks it itself before the upgrade
 """
 
 from .. import auth
-from . import health, jobs, linearize, live, params, simulate, static
+from . import fmu, health, jobs, linearize, live, params, simulate, static
 
 OPEN = [health.router, auth.router]
 GUARDED = [
@@ -16,6 +16,7 @@ GUARDED = [
     static.router,
     linearize.router,
     jobs.router,
+    fmu.router,
 ]
 SOCKETS = [live.router]
 ROUTERS = [*OPEN, *GUARDED, *SOCKETS]

@@ -14,12 +14,15 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import ValidationError
 
 from model import ServoParams
+from model.sensitivity import indices, runs, saltelli_cases
 from model.sweeps import apply_case, grid_cases, monte_carlo_cases
 
+from .. import fit_job
 from ..deps import SettingsDep
 from ..schemas import (
     CasesJob,
     ErrorOut,
+    FitJob,
     JobAccepted,
     JobList,
     JobOut,
@@ -29,7 +32,7 @@ from ..schemas import (
     MonteCarloJob,
     SweepJob,
 )
-from ..serialize import rows_csv, stamped
+from ..serialize import jsonable, rows_csv, stamped
 from ..settings import Settings
 from ..validation import build_params, build_scenario, fail, raise_from
 
@@ -64,6 +67,7 @@ def _out(job: dict[str, Any]) -> dict[str, Any]:
         "error": job["error"],
         "note": job["note"],
         "server": job["owner"],
+        "on_restart": fit_job.on_restart(job["kind"]),
         "links": _links(job["id"]),
     }
 
@@ -151,16 +155,21 @@ def _expand_monte_carlo(req: MonteCarloJob, base: ServoParams, settings: Setting
                 f"tolerances.{name} is not a numeric parameter",
                 name,
             )
-    try:
-        cases = monte_carlo_cases(
-            base,
-            {k: t.model_dump(exclude_none=True) for k, t in req.tolerances.items()},
-            req.samples,
-            req.seed,
+    tolerances = {k: t.model_dump(exclude_none=True) for k, t in req.tolerances.items()}
+    if req.sensitivity:
+        n = runs(req.samples, len(req.tolerances))
+        _limit(
+            n,
+            ["body", "samples"],
+            f"samples = {req.samples} base samples with {len(req.tolerances)} tolerances make N(2D+2)",
+            settings,
         )
+    try:
+        if req.sensitivity:
+            return saltelli_cases(base, tolerances, req.samples, req.seed)
+        return monte_carlo_cases(base, tolerances, req.samples, req.seed)
     except ValueError as exc:
         raise_from(exc, ["body", "tolerances"])
-    return cases
 
 
 def _expand_cases(req: CasesJob, base: ServoParams, settings: Settings) -> list[dict[str, Any]]:
@@ -177,6 +186,36 @@ def _expand_cases(req: CasesJob, base: ServoParams, settings: Settings) -> list[
             raise_from(exc, ["body", "cases", j], ServoParams)
         out.append({k: getattr(p, k) for k in case})
     return out
+
+
+def _submit_fit(request: Request, req: FitJob, base: ServoParams, sc: Any) -> JSONResponse:
+    """A fit job: the data and the free names checked now (422 naming the row, column or name),
+    then one computation queued; its progress counts model evaluations."""
+    from model.fit import DataError, check, read_csv
+
+    try:
+        data = read_csv(req.data)
+    except DataError as exc:
+        fail(["body", "data"], str(exc), None)
+    try:
+        check(data, req.free, base)
+    except DataError as exc:
+        fail(["body", "data"], str(exc), None)
+    except ValueError as exc:
+        fail(["body", "free"], str(exc), req.free)
+    runner = _runner(request)
+    spec = {**req.model_dump(mode="json"), "base": base.model_dump(), "scenario": sc.model_dump()}
+    job_id = runner.store.create("fit", spec, spec["base"], spec["scenario"], priority=req.priority)
+    runner.wake()
+    return _accepted(job_id)
+
+
+def _accepted(job_id: str, n_runs: int | None = None) -> JSONResponse:
+    return JSONResponse(
+        {"id": job_id, "state": "queued", "runs": n_runs, "links": _links(job_id)},
+        status_code=202,
+        headers={"Location": f"/api/jobs/{job_id}"},
+    )
 
 
 def _expand(
@@ -201,7 +240,7 @@ def _expand(
         401: {"model": ErrorOut},
         503: {"model": ErrorOut, "description": "Jobs are unavailable (the job store): the reason."},
     },
-    summary="Submit a sweep, a Monte Carlo or a list of cases",
+    summary="Submit a sweep, a Monte Carlo, a list of cases or a fit",
 )
 def submit(
     request: Request,
@@ -229,6 +268,14 @@ def submit(
                     }
                 },
                 "cases": {"value": {"kind": "cases", "cases": [{"d1": "0.75 mm"}, {"V": "25 mL"}]}},
+                "fit": {
+                    "value": {
+                        "kind": "fit",
+                        "free": ["d1"],
+                        "data": "current [mA],p2 [kPa gauge]\n"
+                        "0,39.65\n5,43.03\n10,46.54\n15,50.15\n20,53.8\n",
+                    }
+                },
             }
         ),
     ],
@@ -237,6 +284,8 @@ def submit(
     their rows persist as they finish."""
     base = build_params(req.preset, req.params)
     sc = build_scenario(req.scenario, settings)
+    if isinstance(req, FitJob):
+        return _submit_fit(request, req, base, sc)
     cases = _expand(req, base, settings)
     most = 10 * settings.max_samples // 601
     if req.with_series and len(cases) > most:
@@ -259,11 +308,7 @@ def submit(
         priority=req.priority,
     )
     runner.wake()
-    return JSONResponse(
-        {"id": job_id, "state": "queued", "links": _links(job_id)},
-        status_code=202,
-        headers={"Location": f"/api/jobs/{job_id}"},
-    )
+    return _accepted(job_id, len(cases))
 
 
 @router.get(
@@ -307,6 +352,8 @@ def job_results(
     ``model_version``; CSV: a first comment line, then a header row and one row per case)."""
     job = _get(request, job_id)
     rows = _runner(request).store.rows(job_id, with_series=series and format == "json")
+    if job["kind"] == "fit":
+        return _fit_results(job, rows, format)
     if format == "csv":
         return Response(
             rows_csv(rows),
@@ -315,6 +362,53 @@ def job_results(
         )
     out = _out(job)
     body = {"id": job_id, "state": out["state"], "progress": out["progress"], "rows": rows}
+    if job["kind"] == "monte_carlo":
+        body["sensitivity"] = _sensitivity(request, job, rows)
+    return JSONResponse(stamped(body))
+
+
+def _sensitivity(request: Request, job: dict[str, Any], rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """A Monte Carlo's Sobol indices from its rows, once it is done (else a reason); None for a
+    Monte Carlo without the sensitivity option."""
+    spec = _runner(request).store.load(job["id"]) or {}
+    req = spec.get("request", {})
+    if not req.get("sensitivity"):
+        return None
+    if job["state"] != "done":
+        return {"reason": f"the indices need every run: the job is {job['state']}"}
+    tolerances = {k: {a: v for a, v in t.items() if v is not None} for k, t in req["tolerances"].items()}
+    try:
+        return jsonable(
+            indices(
+                ServoParams(**spec["base"]), tolerances, rows, req["sensitivity"], seed=req.get("seed", 0)
+            )
+        )
+    except ValueError as exc:
+        return {"reason": str(exc)}
+
+
+def _fit_results(job: dict[str, Any], rows: list[dict[str, Any]], format: str) -> Response:
+    """A fit's one row is its result (``result``); its CSV is the table of estimates."""
+    result = rows[0].get("result") if rows else None
+    if format == "csv":
+        est = (result or {}).get("estimates", {})
+        table = [
+            {"case": j, "parameter": k, **{c: e[c] for c in ("value", "ci_low", "ci_high", "unit")}}
+            for j, (k, e) in enumerate(est.items())
+        ]
+        return Response(
+            rows_csv(table),
+            media_type="text/csv",
+            headers={"Content-Disposition": f'attachment; filename="job-{job["id"]}.csv"'},
+        )
+    out = _out(job)
+    body = {
+        "id": job["id"],
+        "state": out["state"],
+        "progress": out["progress"],
+        "rows": rows,
+        "result": result,
+    }
     return JSONResponse(stamped(body))
 
 
