@@ -76,34 +76,14 @@ class Linearisation:
             out[j] = (self.C[k] @ np.linalg.solve(sj * np.eye(n) - self.A, self.B[:, 0])) + self.D[k, 0]
         return out
 
-    def margins(self, controller: Controller | None = None, w: Any = None) -> dict[str, float | None]:
-        """Gain and phase margins of the angle loop ``L = C(s) G(s)`` with the PID C (derivative on
-        the measured angle, which gives the same loop gain)."""
+    def margins(self, controller: Controller | None = None, w: Any = None) -> dict[str, Any]:
+        """Margins of the angle loop ``L = C(s) G(s)`` with the PID C (derivative on the measured
+        angle, which gives the same loop gain), from python-control, and the Nyquist check of the
+        closed loop around the plant's unstable pole: :func:`model.stability.loop_margins`."""
+        from .stability import loop_margins
+
         c = Controller() if controller is None else controller
-        w = np.logspace(-1, 5, 4000) if w is None else np.asarray(w, dtype=float)
-        g = self.freqresp("theta", w)
-        s = 1j * w
-        L = (c.kp + c.ki / s + c.kd * s) * g
-        mag, ph = np.abs(L), np.unwrap(np.angle(L))
-        out: dict[str, float | None] = {
-            "gain_margin_db": None,
-            "phase_crossover_w": None,
-            "phase_margin_deg": None,
-            "gain_crossover_w": None,
-        }
-        up = np.nonzero((mag[:-1] >= 1) & (mag[1:] < 1))[0]
-        if up.size:
-            j = up[0]
-            out["gain_crossover_w"] = float(w[j])
-            # 180 deg plus the loop phase, taken modulo 360 into [-180, 180): the unwrapped phase
-            # may start a turn away (an unstable plant), which gave margins above 360 deg
-            out["phase_margin_deg"] = float((ph[j] * 180 / np.pi) % 360.0 - 180.0)
-        k = np.nonzero(np.diff(np.sign(ph + np.pi)) != 0)[0]
-        if k.size:
-            j = k[0]
-            out["phase_crossover_w"] = float(w[j])
-            out["gain_margin_db"] = float(-20 * np.log10(mag[j]))
-        return out
+        return loop_margins(self.A, self.B, self.C[self.outputs.index("theta")], c, w)
 
     def to_dict(self) -> dict[str, Any]:
         num, den = self.transfer_function("theta")
