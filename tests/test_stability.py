@@ -62,7 +62,7 @@ def test_grid_takes_parameters_and_gains_with_units():
     assert len(cases) == 2
     assert cases[1]["V"] == pytest.approx(50e-6)
     assert cases[0]["controller.kp"] == pytest.approx(2e-3 / DEG)
-    with pytest.raises(ValueError, match="controller.kq"):
+    with pytest.raises(ValueError, match=r"controller\.kq"):
         grid({"controller.kq": [1.0]})
 
 
