@@ -223,6 +223,8 @@ def stability_map(
     base_d, scen_d = base.model_dump(), scenario.model_dump()
     size = batch_size(len(cases), workers)
     tasks = [(base_d, chunk, scen_d, tuple(hold), False) for chunk in batches([dict(c) for c in cases], size)]
+    if workers > 1 and cases:
+        map_cases(base, cases[:1], scenario, hold)  # load the compiled path once, before the fork
     rows = [row for batch in pool_map(_map_batch, tasks, workers, chunksize=1) for row in batch]
     for k, row in enumerate(rows):
         row["case"] = k

@@ -1,4 +1,4 @@
-"""The ``apu-servo`` command line: serve, simulate, static, sweep, params, reproduce.
+"""The ``apu-servo`` command line: serve, simulate, static, sweep, tune, map, params, reproduce.
 
 Bad input exits with status 2 and one line on stderr naming the field, the value and the range.
 """
@@ -24,6 +24,59 @@ def _kv(items: list[str] | None, flag: str) -> dict[str, str]:
         k, v = item.split("=", 1)
         out[k.strip()] = v.strip()
     return out
+
+
+def _unit_of(name: str) -> str:
+    """The SI unit of a parameter or a gain (``controller.kp``), for a ``start:stop:count``."""
+    from model import ServoParams
+    from model.params import field_meta
+    from model.scenario import Controller
+
+    owner, field = (
+        (Controller, name.split(".", 1)[1]) if name.startswith("controller.") else (ServoParams, name)
+    )
+    meta = field_meta(owner, field) if field in owner.model_fields else {}
+    if not meta:
+        raise ValueError(f"--vary {name}: not a numeric parameter (see `apu-servo params`)")
+    return str(meta["unit"])
+
+
+def vary_values(items: list[str] | None) -> dict[str, list[Any]]:
+    """``--vary NAME=V1,V2,...`` (a list) or ``--vary NAME=START:STOP:COUNT`` (COUNT values evenly
+    from START to STOP, both with units, e.g. ``V=25mL:125mL:50``), one per flag."""
+    import numpy as np
+
+    from model.units import UnitError, to_si
+
+    out: dict[str, list[Any]] = {}
+    for name, text in _kv(items, "--vary").items():
+        if ":" not in text:
+            out[name] = [x for x in text.split(",") if x]
+            continue
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"--vary {name}={text}: expected START:STOP:COUNT, e.g. {name}=25mL:125mL:50")
+        try:
+            count = int(parts[2])
+        except ValueError:
+            count = 0
+        if not 1 <= count <= 10_000:
+            raise ValueError(f"--vary {name}: COUNT = {parts[2]!r} is outside the allowed range 1 .. 10000")
+        unit = _unit_of(name)
+        try:
+            lo, hi = (to_si(x, unit) for x in parts[:2])
+        except UnitError as exc:
+            raise ValueError(f"--vary {name}={text}: {exc}") from None
+        out[name] = [float(v) for v in np.linspace(lo, hi, count)]
+    return out
+
+
+def _hold(args: argparse.Namespace) -> list[str]:
+    hold = [h for h in (args.hold or []) if h]
+    for h in hold:
+        if h != "n":
+            raise ValueError(f"--hold {h}: only n can be held (by scaling d2)")
+    return hold
 
 
 def _params(args: argparse.Namespace) -> Any:
@@ -92,14 +145,11 @@ def cmd_static(args: argparse.Namespace) -> None:
 def cmd_sweep(args: argparse.Namespace) -> None:
     from model.sweeps import grid_cases, run_study
 
-    vary = {k: [x for x in v.split(",") if x] for k, v in _kv(args.vary, "--vary").items()}
+    vary = vary_values(args.vary)
     if not vary:
-        raise ValueError("--vary is required, e.g. --vary d1=0.5mm,0.75mm,1mm")
+        raise ValueError("--vary is required, e.g. --vary d1=0.5mm,0.75mm,1mm or d1=0.5mm:1mm:5")
     cases = grid_cases(vary)
-    hold = [h for h in (args.hold or []) if h]
-    for h in hold:
-        if h != "n":
-            raise ValueError(f"--hold {h}: only n can be held (by scaling d2)")
+    hold = _hold(args)
     base, sc = _params(args), _scenario(args)
     workers = args.workers or os.cpu_count() or 1
     rows = run_study(base, sc, cases, hold=hold, workers=workers)
@@ -110,6 +160,46 @@ def cmd_sweep(args: argparse.Namespace) -> None:
                 stamped(jsonable({"vary": vary, "hold": hold, "scenario": sc.model_dump(), "rows": rows}))
             ),
         )
+    else:
+        _write(args, rows_csv(rows))
+
+
+def cmd_tune(args: argparse.Namespace) -> None:
+    from model.tune import parse_spec, schedule, tune
+    from model.units import to_si
+
+    p = _params(args)
+    spec = parse_spec(args.spec)
+    scen: dict[str, Any] = {k: v for k in ("t_end", "start") if (v := getattr(args, k)) is not None}
+    if args.method:
+        scen["solver"] = {"method": args.method}
+    target = to_si(args.target or "80deg", "rad")
+    out = tune(p, target, spec, form=args.form, scenario=scen)
+    if args.schedule:
+        from model.tune import reachable_setpoints
+
+        if not 2 <= args.schedule <= 50:
+            raise ValueError(f"--schedule {args.schedule}: allowed range 2 .. 50 setpoints")
+        out["schedule"] = schedule(
+            p, reachable_setpoints(p, args.schedule), spec, form=args.form, scenario=scen
+        )
+    _write(args, json.dumps(stamped(jsonable(out))))
+
+
+def cmd_map(args: argparse.Namespace) -> None:
+    from model.stability import grid, stability_map
+
+    vary = vary_values(args.vary)
+    if not vary:
+        raise ValueError("--vary is required, e.g. --vary V=25mL:125mL:50 --vary d1=0.25mm:1.25mm:50")
+    cases = grid(vary)
+    hold = _hold(args)
+    base, sc = _params(args), _scenario(args)
+    workers = args.workers or os.cpu_count() or 1
+    rows = stability_map(base, sc, cases, hold=hold, workers=workers)
+    if args.format == "json":
+        body = {"vary": list(vary), "hold": hold, "scenario": sc.model_dump(), "rows": rows}
+        _write(args, json.dumps(stamped(jsonable(body))))
     else:
         _write(args, rows_csv(rows))
 
@@ -245,6 +335,39 @@ def _scenario_args(sp: argparse.ArgumentParser) -> None:
     )
 
 
+def _tune_parser(sub: Any) -> None:
+    from model.scenario import SolverMethod, StartKind
+
+    sp = sub.add_parser("tune", help="PD/PID gains that meet a spec at a setpoint, verified nonlinearly")
+    _common(sp)
+    sp.add_argument("--target", help="setpoint, e.g. 80deg (default)")
+    sp.add_argument(
+        "--spec", help="e.g. phase_margin=45deg,settling=1s,overshoot=5%% (these are the defaults)"
+    )
+    sp.add_argument("--form", choices=["pd", "pid"], default="pd")
+    sp.add_argument("--schedule", type=int, metavar="N", help="also a gain schedule over N setpoints")
+    sp.add_argument("--t-end", dest="t_end", help="duration of the verifying step (s), default 3")
+    sp.add_argument("--start", choices=get_args(StartKind))
+    sp.add_argument("--method", choices=get_args(SolverMethod))
+    sp.set_defaults(func=cmd_tune)
+
+
+def _map_parser(sub: Any) -> None:
+    sp = sub.add_parser("map", help="a stability map: each case of a grid classified")
+    _common(sp)
+    _scenario_args(sp)
+    sp.add_argument(
+        "--vary",
+        action="append",
+        metavar="NAME=START:STOP:COUNT|V1,V2,...",
+        help="parameters or controller.kp",
+    )
+    sp.add_argument("--hold", action="append", metavar="n", help="keep n by scaling d2")
+    sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    sp.add_argument("--format", choices=["json", "csv"], default="csv")
+    sp.set_defaults(func=cmd_map, scenario="angle_step")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from model.static import CurveName
 
@@ -273,11 +396,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", help="a sweep or grid of parameters (one row per case)")
     _common(sp)
     _scenario_args(sp)
-    sp.add_argument("--vary", action="append", metavar="NAME=V1,V2,...", help="several make a grid")
+    sp.add_argument(
+        "--vary", action="append", metavar="NAME=V1,V2,...|START:STOP:COUNT", help="several make a grid"
+    )
     sp.add_argument("--hold", action="append", metavar="n", help="keep n by scaling d2")
     sp.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     sp.add_argument("--format", choices=["json", "csv"], default="csv")
     sp.set_defaults(func=cmd_sweep)
+
+    _tune_parser(sub)
+    _map_parser(sub)
 
     sp = sub.add_parser("params", help="every parameter: units, range, group, choices, preset values")
     sp.add_argument("--format", choices=["text", "json"], default="text")
