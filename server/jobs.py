@@ -34,7 +34,7 @@ import sqlite3
 import threading
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from model.batch import batch_size, batches, process_pool, run_cases
+from model.stability import map_cases
 
 from .serialize import jsonable
 from .settings import Settings
@@ -281,6 +282,12 @@ class JobStore:
             return {s: n for s, n in db.execute("SELECT state, COUNT(*) FROM jobs GROUP BY state")}
 
 
+# The function that runs a batch of a job's cases, by job kind: run_cases(base, cases, scenario,
+# hold, with_series) -> rows, unless the kind names another with the same signature. A stability
+# map's cases are a grid, each row classified (model.stability.map_cases).
+CASE_RUNNERS: dict[str, Callable[..., list[dict[str, Any]]]] = {"stability_map": map_cases}
+
+
 def _watch_parent(parent: int) -> None:
     """Worker initialiser: exit when the server is gone (even after a kill -9 of the server)."""
 
@@ -307,7 +314,7 @@ class _LocalPool:
         return self.pool
 
     def submit(self, *args: Any) -> Future[Any]:
-        return self.get().submit(run_cases, *args)
+        return self.get().submit(*args)
 
     def broken(self) -> None:
         self.close()
@@ -339,7 +346,7 @@ class _DaskPool:
         self.client = Client(address, set_as_default=False, timeout=30)
 
     def submit(self, *args: Any) -> Any:
-        return self.client.submit(run_cases, *args, pure=False, retries=3)
+        return self.client.submit(*args, pure=False, retries=3)
 
     def broken(self) -> None:
         pass
@@ -484,6 +491,7 @@ class JobRunner:
             bool(job["with_series"]),
         )
         pool = self._executor()
+        run = CASE_RUNNERS.get(job["kind"], run_cases)
         window = max(2, 2 * pool.slots)
         size = self.settings.job_batch_cases or batch_size(len(pending), pool.slots)
         inflight: dict[Any, list[int]] = {}
@@ -500,7 +508,7 @@ class JobRunner:
                 return
             while queue and len(inflight) < window:
                 idx = queue.pop()
-                inflight[pool.submit(base, [job["cases"][i] for i in idx], scen, hold, ws)] = idx
+                inflight[pool.submit(run, base, [job["cases"][i] for i in idx], scen, hold, ws)] = idx
             done, _ = _wait_any(set(inflight), timeout=0.5)
             for f in done:
                 idx = inflight.pop(f)

@@ -216,7 +216,20 @@ class CasesJob(_JobBase):
     cases: list[dict[str, Number]] = Field(..., min_length=1)
 
 
-JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob, Field(discriminator="kind")]
+class StabilityMapJob(_JobBase):
+    """A stability map: a grid of parameters or gains, each case classified (settles,
+    limit_cycle with its amplitude, saturates, still_moving, on_stop, cannot_hold with the
+    reason) with its settling time. The scenario defaults to the closed-loop step to 80 deg."""
+
+    kind: Literal["stability_map"]
+    vary: dict[str, list[Number]] = Field(
+        ...,
+        description="Values per parameter or gain (controller.kp, controller.ki, controller.kd), e.g. "
+        "{'V': ['25 mL', '125 mL'], 'd1': ['0.5 mm', '1 mm']}.",
+    )
+
+
+JobRequest = Annotated[SweepJob | MonteCarloJob | CasesJob | StabilityMapJob, Field(discriminator="kind")]
 
 JobState = Literal["queued", "running", "done", "failed", "cancelled"]
 
@@ -377,4 +390,6 @@ class LinearizeOut(BaseModel):
     time_constant: float | None = Field(None, description="-1 / the slowest real pole (s).")
     dc_gain_theta: float | None = Field(None, description="d theta / d current at the point (rad/A).")
     bode: dict[str, dict[str, list[float | None]]]
-    margins: dict[str, float | None]
+    margins: dict[str, float | int | bool | None] = Field(
+        description="The angle loop's margins and its Nyquist check (model.stability.loop_margins)."
+    )

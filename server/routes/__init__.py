@@ -1,6 +1,6 @@
 """One router per resource."""
 
-from . import health, jobs, linearize, live, params, simulate, static
+from . import health, jobs, linearize, live, params, simulate, static, tune
 
 ROUTERS = [
     health.router,
@@ -8,6 +8,7 @@ ROUTERS = [
     simulate.router,
     static.router,
     linearize.router,
+    tune.router,
     jobs.router,
     live.router,
 ]

@@ -10,6 +10,9 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import ValidationError
 
 from model import ServoParams
+from model.scenario import Controller
+from model.stability import GAIN_NAMES
+from model.stability import grid as map_grid
 from model.sweeps import apply_case, grid_cases, monte_carlo_cases
 
 from ..deps import SettingsDep, require_token
@@ -21,6 +24,8 @@ from ..schemas import (
     JobRequest,
     JobResults,
     MonteCarloJob,
+    ScenarioIn,
+    StabilityMapJob,
     SweepJob,
 )
 from ..serialize import rows_csv, stamped
@@ -145,10 +150,49 @@ def _expand_cases(req: CasesJob, base: ServoParams, settings: Settings) -> list[
     return out
 
 
+def _expand_stability_map(
+    req: StabilityMapJob, base: ServoParams, settings: Settings
+) -> list[dict[str, Any]]:
+    """A map's grid: each name a parameter or a gain, each value within its range, within the limit."""
+    if not req.vary:
+        fail(["body", "vary"], "vary needs at least one parameter, e.g. {'V': ['25 mL', '125 mL']}", {})
+    n = math.prod(len(v) for v in req.vary.values())
+    _limit(n, ["body", "vary"], "the grid", settings, {k: len(v) for k, v in req.vary.items()})
+    for name, values in req.vary.items():
+        if name not in ServoParams.model_fields and name not in GAIN_NAMES:
+            fail(
+                ["body", "vary", name],
+                f"vary.{name} is not a parameter nor a gain ({', '.join(GAIN_NAMES)})",
+                name,
+            )
+        if not values:
+            fail(["body", "vary", name], f"vary.{name} has no values", values)
+        for j, v in enumerate(values):
+            try:
+                if name in GAIN_NAMES:
+                    Controller(**{name.split(".", 1)[1]: v})
+                else:
+                    ServoParams.with_values(base, **{name: v})
+            except ValidationError as exc:
+                raise_from(exc, ["body", "vary", name, j], Controller if name in GAIN_NAMES else ServoParams)
+    try:
+        return map_grid(req.vary)
+    except ValueError as exc:
+        raise_from(exc, ["body", "vary"])
+
+
+def _map_scenario(req: StabilityMapJob) -> ScenarioIn:
+    """The map's scenario: the closed-loop step (angle_step, 80 deg by default) unless it names a kind."""
+    given = req.scenario.model_dump(exclude_unset=True)
+    return ScenarioIn(**{"kind": "angle_step", **given})
+
+
 def _expand(
-    req: SweepJob | MonteCarloJob | CasesJob, base: ServoParams, settings: Settings
+    req: SweepJob | MonteCarloJob | CasesJob | StabilityMapJob, base: ServoParams, settings: Settings
 ) -> list[dict[str, Any]]:
     """The job's cases as SI overrides, each value checked against its range."""
+    if isinstance(req, StabilityMapJob):
+        return _expand_stability_map(req, base, settings)
     if isinstance(req, SweepJob):
         return _expand_sweep(req, base, settings)
     if isinstance(req, MonteCarloJob):
@@ -161,7 +205,7 @@ def _expand(
     status_code=202,
     response_model=JobAccepted,
     responses={422: {"model": ErrorOut}, 401: {"model": ErrorOut}},
-    summary="Submit a sweep, a Monte Carlo or a list of cases",
+    summary="Submit a sweep, a Monte Carlo, a list of cases or a stability map",
 )
 def submit(
     request: Request,
@@ -189,6 +233,13 @@ def submit(
                     }
                 },
                 "cases": {"value": {"kind": "cases", "cases": [{"d1": "0.75 mm"}, {"V": "25 mL"}]}},
+                "stability_map": {
+                    "value": {
+                        "kind": "stability_map",
+                        "vary": {"V": ["25 mL", "75 mL", "125 mL"], "d1": ["0.5 mm", "1 mm"]},
+                        "hold": ["n"],
+                    }
+                },
             }
         ),
     ],
@@ -196,7 +247,7 @@ def submit(
     """Answers 202 with the job id and a Location header; the cases run in the background and
     their rows persist as they finish."""
     base = build_params(req.preset, req.params)
-    sc = build_scenario(req.scenario, settings)
+    sc = build_scenario(_map_scenario(req) if isinstance(req, StabilityMapJob) else req.scenario, settings)
     cases = _expand(req, base, settings)
     most = 10 * settings.max_samples // 601
     if req.with_series and len(cases) > most:
