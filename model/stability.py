@@ -101,7 +101,7 @@ def loop_margins(
 
     ``gain_margin_db``: how far the loop gain may grow (positive) or fall (negative, the lower
     margin of a loop around an unstable pole) before the phase crossover touches -1; null without
-    a phase crossover. ``phase_margin_deg``: at the first gain crossover (null without one).
+    a phase crossover up to 1e6 rad/s. ``phase_margin_deg``: at the first gain crossover (null without one).
     ``stability_margin``: the least distance from ``L(jw)`` to -1 over ``w`` (default 1e-3 ..
     1e6 rad/s). ``encirclements`` (N), ``open_loop_unstable`` (P), ``closed_loop_unstable``
     (Z = N + P) and ``stable`` (Z = 0 and no closed-loop pole in the right half plane).
@@ -118,11 +118,15 @@ def loop_margins(
     z_cl = n_enc + p_ol
     poles = closed_loop_poles(A, B, c_theta, controller)
     rhp = int(np.count_nonzero(np.real(poles) > 0))
+    # a crossover past the contour's range (python-control finds the phase's approach to -180 deg
+    # near 1e9 rad/s, far beyond the model's fast pole) is no margin of this model: null
+    pc_in = math.isfinite(float(wpc)) and float(wpc) <= W_LIMITS[1]
+    gc_in = math.isfinite(float(wgc)) and float(wgc) <= W_LIMITS[1]
     return {
-        "gain_margin_db": _db(float(gm)),
-        "phase_crossover_w": _finite(float(wpc)),
-        "phase_margin_deg": _finite(float(pm)),
-        "gain_crossover_w": _finite(float(wgc)),
+        "gain_margin_db": _db(float(gm)) if pc_in else None,
+        "phase_crossover_w": float(wpc) if pc_in else None,
+        "phase_margin_deg": _finite(float(pm)) if gc_in else None,
+        "gain_crossover_w": float(wgc) if gc_in else None,
         "stability_margin": sm,
         "encirclements": n_enc,
         "open_loop_unstable": p_ol,

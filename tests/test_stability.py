@@ -90,3 +90,10 @@ def test_a_target_no_current_holds_is_cannot_hold():
     rows = map_cases(P, [{"V": 50e-6}], Scenario(kind="angle_step", target="30 deg"))
     assert rows[0]["class"] == "cannot_hold" and "30" in rows[0]["reason"]
     assert rows[0]["settling_time"] is None
+
+
+def test_a_phase_crossover_past_the_models_range_is_no_margin():
+    """At 60 deg the phase only approaches -180 deg far above the fast pole: no gain margin."""
+    m = linearize(P, 60 * DEG).margins()
+    assert m["gain_margin_db"] is None and m["phase_crossover_w"] is None
+    assert m["phase_margin_deg"] == pytest.approx(97.1, abs=0.5)
