@@ -180,6 +180,7 @@ def map_cases(
         params_case, gains = _split(case)
         try:
             p = apply_case(base_p, params_case, hold)
+            row.update({"d2": p.d2, "n": p.n} if "n" in hold else {})
             s = sc
             if gains:
                 ctrl = Controller(**{**sc.controller.model_dump(), **gains})

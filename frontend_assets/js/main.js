@@ -6,7 +6,7 @@
  * (the run's reference in the server's run cache) and the time it is at, over WS /dashboard/scene.
  *
  * Modules: state (S, units), api (REST, messages), panel (parameters, scenario, share link), runs,
- * plots, playback, scene (the scene link), live, studies, demo.
+ * plots, playback, scene (the scene link), live, studies, demo, tools (Tune, the stability map).
  */
 import { $, $$, S } from "./state.js";
 import { api, say } from "./api.js";
@@ -18,6 +18,7 @@ import { connectScene } from "./scene.js";
 import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
 import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
+import { setupTools } from "./tools.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -55,6 +56,7 @@ async function main() {
   $("#demo-prev").addEventListener("click", () => demoGo(S.demo - 1));
   $("#demo-exit").addEventListener("click", () => { $("#demo").hidden = true; S.demo = -1; });
   window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
+  setupTools();
 
   connectScene();
   drawPlots();
