@@ -21,7 +21,8 @@ The map
 ``controller.ki``, ``controller.kd``) on the compiled path and gives each a ``class`` from the angle's
 ``settled`` and ``reason`` (:mod:`model.metrics`): ``settles``; ``limit_cycle`` (with its
 ``amplitude``); ``saturates`` (``saturated``); ``still_moving``; ``on_stop``; ``cannot_hold`` (the
-static check refuses the target: no current holds it, with the reason). Each row carries its
+static check refuses the target: no current holds it, with the reason; any other model error is a
+row with ``ok = false`` and the error). Each row carries its
 ``settling_time`` (null unless it settles) and ``amplitude`` (null unless it limit-cycles).
 """
 
@@ -37,7 +38,7 @@ from numpy.typing import NDArray
 
 from .params import ServoParams, error_line
 from .scenario import Controller, Scenario
-from .system import ModelError, simulate
+from .system import ModelError, feedforward_current, simulate
 
 W_LIMITS = (1e-3, 1e6)  # rad/s: the Nyquist contour's frequency range (the fast pole sits near 5e3)
 CLASSES = ("settles", "limit_cycle", "saturates", "still_moving", "on_stop", "cannot_hold")
@@ -178,10 +179,10 @@ def map_cases(
     for case in cases:
         row: dict[str, Any] = {**case}
         params_case, gains = _split(case)
+        p, s = base_p, sc
         try:
             p = apply_case(base_p, params_case, hold)
             row.update({"d2": p.d2, "n": p.n} if "n" in hold else {})
-            s = sc
             if gains:
                 ctrl = Controller(**{**sc.controller.model_dump(), **gains})
                 s = sc.model_copy(update={"controller": ctrl})
@@ -190,13 +191,22 @@ def map_cases(
             if with_series:
                 row["series"] = {"t": r.t.tolist(), **{k: v.tolist() for k, v in r.series.items()}}
         except ModelError as exc:
-            row.update(ok=True, error=None, reason=error_line(exc), settling_time=None, amplitude=None)
-            row["class"] = "cannot_hold"
+            refused = _refused_by_static_check(p, s)
+            err = error_line(exc)
+            row.update(
+                ok=refused, error=None if refused else err, reason=err, settling_time=None, amplitude=None
+            )
+            row["class"] = "cannot_hold" if refused else None
         except ValueError as exc:
             row.update(ok=False, error=error_line(exc), settling_time=None, amplitude=None)
             row["class"] = None
         rows.append(row)
     return rows
+
+
+def _refused_by_static_check(p: ServoParams, sc: Scenario) -> bool:
+    """No current within 0 .. i_max holds the scenario's target (the check of make_context)."""
+    return bool(sc.law.has_target and np.isnan(float(feedforward_current(sc.target, p))))
 
 
 def _map_batch(task: tuple[Any, ...]) -> list[dict[str, Any]]:

@@ -97,3 +97,12 @@ def test_a_phase_crossover_past_the_models_range_is_no_margin():
     m = linearize(P, 60 * DEG).margins()
     assert m["gain_margin_db"] is None and m["phase_crossover_w"] is None
     assert m["phase_margin_deg"] == pytest.approx(97.1, abs=0.5)
+
+
+def test_a_model_error_that_is_not_the_static_check_is_a_failed_row():
+    """A run that fails for another reason (here its wall-time budget) is not 'cannot_hold'."""
+    sc = Scenario(
+        kind="angle_step", target="80 deg", t_end=3.0, solver={"method": "LSODA", "max_wall_time": 0.01}
+    )
+    rows = map_cases(P, [{"V": 50e-6}], sc)
+    assert rows[0]["class"] is None and rows[0]["ok"] is False and rows[0]["error"]
