@@ -69,6 +69,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from model.batch import batch_size, batches, process_pool, run_cases
+from model.stability import map_cases
 
 from .schemas import JobPriority, JobState
 from .serialize import jsonable
@@ -142,7 +143,10 @@ class JobKind:
     """One kind of job.
 
     ``mode="cases"``: the job is a list of cases (``cases`` of :meth:`JobStore.create`), run in
-    batches by :func:`model.batch.run_cases`; it resumes case by case after a restart.
+    batches by ``run`` (:func:`model.batch.run_cases` when None; another function must have its
+    signature, ``(base, cases, scenario, hold, with_series) -> rows``, e.g. a stability map's
+    :func:`model.stability.map_cases`, which classifies each case); it resumes case by case after
+    a restart.
     ``mode="single"``: the job is one computation, ``run(spec, progress) -> result`` (``spec``
     is the job's ``request``, ``result`` JSON), run in the server's runner thread; its result is
     stored as one row (``{"case": 0, "ok": true, "result": ...}``) and after a restart it runs
@@ -151,10 +155,11 @@ class JobKind:
 
     name: str
     mode: Literal["cases", "single"] = "cases"
-    run: Callable[[dict[str, Any], Progress], Any] | None = None
+    run: Callable[..., Any] | None = None
 
 
 KINDS: dict[str, JobKind] = {k: JobKind(k) for k in ("sweep", "monte_carlo", "cases")}
+KINDS["stability_map"] = JobKind("stability_map", "cases", map_cases)
 
 
 def register(kind: JobKind) -> None:
@@ -569,7 +574,7 @@ class _LocalPool:
         return self.pool
 
     def submit(self, *args: Any) -> Future[Any]:
-        return self.get().submit(run_cases, *args)
+        return self.get().submit(*args)
 
     def broken(self) -> None:
         self.close()
@@ -601,7 +606,7 @@ class _DaskPool:
         self.client = Client(address, set_as_default=False, timeout=30)
 
     def submit(self, *args: Any) -> Any:
-        return self.client.submit(run_cases, *args, pure=False, retries=3)
+        return self.client.submit(*args, pure=False, retries=3)
 
     def broken(self) -> None:
         pass
@@ -897,4 +902,7 @@ class JobRunner:
     def _submit(self, pool: _LocalPool | _DaskPool, job: dict[str, Any], idx: list[int]) -> Any:
         self.cases_run += len(idx)
         cases = [job["cases"][i] for i in idx]
-        return pool.submit(job["base"], cases, job["scenario"], tuple(job["hold"]), bool(job["with_series"]))
+        run = KINDS[job["kind"]].run or run_cases
+        return pool.submit(
+            run, job["base"], cases, job["scenario"], tuple(job["hold"]), bool(job["with_series"])
+        )

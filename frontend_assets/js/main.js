@@ -7,7 +7,7 @@
  *
  * Modules: state (S, units), api (REST, messages), panel (parameters, scenario, share link), runs,
  * plots, playback, scene (the scene link), live, studies, demo, login (the form a 401 shows),
- * fit (the Fit tab: fit, sensitivity, FMU).
+ * fit (the Fit tab: fit, sensitivity, FMU), tools (Tune, the stability map).
  */
 import { $, $$, S } from "./state.js";
 import { api, say } from "./api.js";
@@ -19,7 +19,8 @@ import { connectScene } from "./scene.js";
 import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
 import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
-import { setupTools } from "./fit.js";
+import { setupTools as setupFit } from "./fit.js";
+import { setupTools } from "./tools.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -57,6 +58,8 @@ async function main() {
   $("#demo-prev").addEventListener("click", () => demoGo(S.demo - 1));
   $("#demo-exit").addEventListener("click", () => { $("#demo").hidden = true; S.demo = -1; });
   window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
+  setupFit();
+  setupTools();
 
   drawPlots();
   try {
@@ -66,7 +69,6 @@ async function main() {
   buildPanel();
   buildController();
   labelStudies();
-  setupTools();
   scenarioChanged();
   const q = new URLSearchParams(location.search);
   applyQuery(q);

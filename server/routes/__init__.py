@@ -7,7 +7,7 @@ does every websocket of ``SOCKETS``, which checks it itself before the upgrade
 """
 
 from .. import auth
-from . import fmu, health, jobs, linearize, live, params, simulate, static
+from . import fmu, health, jobs, linearize, live, params, simulate, static, tune
 
 OPEN = [health.router, auth.router]
 GUARDED = [
@@ -15,6 +15,7 @@ GUARDED = [
     simulate.router,
     static.router,
     linearize.router,
+    tune.router,
     jobs.router,
     fmu.router,
 ]

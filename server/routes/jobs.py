@@ -14,7 +14,10 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import ValidationError
 
 from model import ServoParams
+from model.scenario import Controller
 from model.sensitivity import indices, runs, saltelli_cases
+from model.stability import GAIN_NAMES
+from model.stability import grid as map_grid
 from model.sweeps import apply_case, grid_cases, monte_carlo_cases
 
 from .. import fit_job
@@ -30,6 +33,8 @@ from ..schemas import (
     JobResults,
     JobState,
     MonteCarloJob,
+    ScenarioIn,
+    StabilityMapJob,
     SweepJob,
 )
 from ..serialize import jsonable, rows_csv, stamped
@@ -218,10 +223,49 @@ def _accepted(job_id: str, n_runs: int | None = None) -> JSONResponse:
     )
 
 
+def _expand_stability_map(
+    req: StabilityMapJob, base: ServoParams, settings: Settings
+) -> list[dict[str, Any]]:
+    """A map's grid: each name a parameter or a gain, each value within its range, within the limit."""
+    if not req.vary:
+        fail(["body", "vary"], "vary needs at least one parameter, e.g. {'V': ['25 mL', '125 mL']}", {})
+    n = math.prod(len(v) for v in req.vary.values())
+    _limit(n, ["body", "vary"], "the grid", settings, {k: len(v) for k, v in req.vary.items()})
+    for name, values in req.vary.items():
+        if name not in ServoParams.model_fields and name not in GAIN_NAMES:
+            fail(
+                ["body", "vary", name],
+                f"vary.{name} is not a parameter nor a gain ({', '.join(GAIN_NAMES)})",
+                name,
+            )
+        if not values:
+            fail(["body", "vary", name], f"vary.{name} has no values", values)
+        for j, v in enumerate(values):
+            try:
+                if name in GAIN_NAMES:
+                    Controller(**{name.split(".", 1)[1]: v})
+                else:
+                    ServoParams.with_values(base, **{name: v})
+            except ValidationError as exc:
+                raise_from(exc, ["body", "vary", name, j], Controller if name in GAIN_NAMES else ServoParams)
+    try:
+        return map_grid(req.vary)
+    except ValueError as exc:
+        raise_from(exc, ["body", "vary"])
+
+
+def _map_scenario(req: StabilityMapJob) -> ScenarioIn:
+    """The map's scenario: the closed-loop step (angle_step, 80 deg by default) unless it names a kind."""
+    given = req.scenario.model_dump(exclude_unset=True)
+    return ScenarioIn(**{"kind": "angle_step", **given})
+
+
 def _expand(
-    req: SweepJob | MonteCarloJob | CasesJob, base: ServoParams, settings: Settings
+    req: SweepJob | MonteCarloJob | CasesJob | StabilityMapJob, base: ServoParams, settings: Settings
 ) -> list[dict[str, Any]]:
     """The job's cases as SI overrides, each value checked against its range."""
+    if isinstance(req, StabilityMapJob):
+        return _expand_stability_map(req, base, settings)
     if isinstance(req, SweepJob):
         return _expand_sweep(req, base, settings)
     if isinstance(req, MonteCarloJob):
@@ -240,7 +284,7 @@ def _expand(
         401: {"model": ErrorOut},
         503: {"model": ErrorOut, "description": "Jobs are unavailable (the job store): the reason."},
     },
-    summary="Submit a sweep, a Monte Carlo, a list of cases or a fit",
+    summary="Submit a sweep, a Monte Carlo, a list of cases, a stability map or a fit",
 )
 def submit(
     request: Request,
@@ -276,6 +320,13 @@ def submit(
                         "0,39.65\n5,43.03\n10,46.54\n15,50.15\n20,53.8\n",
                     }
                 },
+                "stability_map": {
+                    "value": {
+                        "kind": "stability_map",
+                        "vary": {"V": ["25 mL", "75 mL", "125 mL"], "d1": ["0.5 mm", "1 mm"]},
+                        "hold": ["n"],
+                    }
+                },
             }
         ),
     ],
@@ -283,7 +334,7 @@ def submit(
     """Answers 202 with the job id and a Location header; the cases run in the background and
     their rows persist as they finish."""
     base = build_params(req.preset, req.params)
-    sc = build_scenario(req.scenario, settings)
+    sc = build_scenario(_map_scenario(req) if isinstance(req, StabilityMapJob) else req.scenario, settings)
     if isinstance(req, FitJob):
         return _submit_fit(request, req, base, sc)
     cases = _expand(req, base, settings)
