@@ -207,6 +207,19 @@ def cmd_serve(args: argparse.Namespace) -> None:
     )
 
 
+def settings_help() -> str:
+    """Every deployment setting (:class:`server.settings.Settings`): variable, default, meaning."""
+    from .settings import Settings
+
+    lines = ["deployment settings (environment variables; --host and --port override the first two):"]
+    for name, field in Settings.model_fields.items():
+        default = field.get_default(call_default_factory=True)
+        shown = "unset" if default is None else json.dumps(jsonable(default), default=str)
+        lines.append(f"  APU_SERVO_{name.upper()} (default {shown})")
+        lines.append(f"      {field.description or ''}")
+    return "\n".join(lines)
+
+
 def _common(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--preset", default="paper", help="paper (default) or physical")
     sp.add_argument(
@@ -251,9 +264,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="apu-servo", description="APU pneumatic servo valve simulator")
     sub = ap.add_subparsers(dest="command", required=True)
 
-    sp = sub.add_parser("serve", help="run the dashboard and API")
-    sp.add_argument("--host", default=None)
-    sp.add_argument("--port", type=int, default=None)
+    sp = sub.add_parser(
+        "serve",
+        help="run the dashboard and API",
+        epilog=settings_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sp.add_argument("--host", default=None, help="address to bind (APU_SERVO_HOST)")
+    sp.add_argument("--port", type=int, default=None, help="the one public port (APU_SERVO_PORT)")
     sp.add_argument("--log-level", default="info")
     sp.set_defaults(func=cmd_serve)
 

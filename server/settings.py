@@ -19,7 +19,11 @@ class Settings(BaseSettings):
     host: str = Field("127.0.0.1", description="Address uvicorn binds (0.0.0.0 in Docker).")
     port: int = Field(8000, ge=0, le=65535, description="The one public port.")
     viser_port: int = Field(
-        8081, ge=0, le=65535, description="viser's own port, always bound to 127.0.0.1 (0 = any free)."
+        0,
+        ge=0,
+        le=65535,
+        description="viser's internal port, always on 127.0.0.1 (0, the default: a free one, so that "
+        "two servers on one host need only different --port).",
     )
     viser: bool = Field(True, description="Start the 3D scene (viser) with the app.")
     data_dir: Path = Field(Path("data"), description="Folder of the job database.")
