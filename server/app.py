@@ -8,17 +8,16 @@ lifespan starts the job runner (which resumes unfinished jobs) and enters the da
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
-import anyio
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi_offline import FastAPIOffline
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-from . import dashboard
+from . import dashboard, warmup
 from .deps import RunLimiter
 from .jobs import JobRunner
 from .routes import ROUTERS
@@ -104,16 +103,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner = JobRunner(settings)
         app.state.jobs = runner
         runner.start()
-        # load (or, the first time, compile and cache) the model's compiled code before serving,
-        # so that no request pays for it: with the cache on disk this takes well under a second
-        await anyio.to_thread.run_sync(_warm_up)
+        # the compiled path compiles (the first time) in a child process and loads in the
+        # background; meanwhile the scipy path serves, so the server answers at once
+        warmup.start()
         try:
             with dashboard.running(app, settings):
                 yield
         finally:
             runner.stop()
 
-    app = FastAPI(
+    # /docs (Swagger UI) and /redoc from the package's own copies of their scripts: no CDN, so the
+    # API's documentation renders offline too
+    app = FastAPIOffline(
         title="apu-servo",
         summary="Simulator of an APU pneumatic servo valve",
         description="REST, Server-Sent Events and WebSocket API of the apu-servo model. Units are "
@@ -145,19 +146,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     return app
-
-
-def _warm_up() -> None:
-    from model.system import warm_up
-
-    t0 = time.monotonic()
-    try:
-        warm_up()
-        took = time.monotonic() - t0
-        if took > 2.0:
-            log.warning("compiled the model's fast path in %.0f s (cached on disk for later starts)", took)
-    except Exception:  # never fatal: the first request compiles instead
-        log.exception("warming up the model failed")
 
 
 def _version() -> str:
