@@ -178,13 +178,28 @@ def _scenario_model(loc_tail: Sequence[Any]) -> type[BaseModel]:
     return Scenario
 
 
+def _server_t_end(item: dict[str, Any], settings: Settings) -> dict[str, Any]:
+    """A t_end item quotes the range the server allows (the model's, capped at ``max_t_end``)."""
+    if list(item.get("loc", ()))[-1:] != ["t_end"]:
+        return item
+    meta = field_meta(Scenario, "t_end")
+    lo, hi = meta["minimum"], meta["maximum"]
+    top = min(hi, settings.max_t_end)
+    msg = str(item.get("msg", "")).replace(range_text(lo, hi, "s"), range_text(lo, top, "s"))
+    if "range" not in msg:
+        msg = f"{msg} (allowed range {range_text(lo, top, 's')})"
+    ctx = {"unit": "s", "display_unit": "s", "minimum": lo, "maximum": top, "display_range": [lo, top]}
+    return {**item, "msg": msg, "ctx": ctx}
+
+
 def build_scenario(scenario: BaseModel | None, settings: Settings, loc: Loc = ("body",)) -> Scenario:
     """The scenario, with the server's wall-time budget and t_end limit applied."""
     data = scenario.model_dump(exclude_unset=True) if scenario is not None else {}
     try:
         sc = Scenario(**data)
     except ValidationError as exc:
-        raise_from(exc, [*loc, "scenario"])  # the handler finds each item's model from its loc
+        # the handler finds each item's model from its loc
+        raise RequestError([_server_t_end(e, settings) for e in located(exc, [*loc, "scenario"])]) from None
     if sc.t_end > settings.max_t_end:
         fail(
             [*loc, "scenario", "t_end"],
