@@ -138,6 +138,20 @@ _LEVELS = np.array([0.1, 0.632, 0.9])
 _BANDS = np.array([0.02, 0.05])
 
 
+def _scan_now(t: np.ndarray, y: np.ndarray) -> tuple:  # type: ignore[type-arg]
+    """:func:`_scan`, compiled once this process has it (:func:`warm_up`), else its Python form
+    (the same loop, milliseconds): metrics never wait for a compile."""
+    if _scan.signatures:
+        return _scan(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _scan.py_func(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
+
+
+def warm_up() -> None:
+    """Compile :func:`_scan` (or load it from numba's disk cache)."""
+    _scan(np.array([0.0, 1.0]), np.array([0.0, 1.0]), _LEVELS, _BANDS)
+
+
 def _opt(x: float) -> float | None:
     return None if math.isnan(x) else float(x)
 
@@ -166,7 +180,7 @@ def step_metrics(t: Any, y: Any, *, t_step: float = 0.0) -> StepMetrics:
         t, y = t[i0:], y[i0:]
     y_init, y_final = float(y[0]), float(y[-1])
     scale = abs(y_final - y_init)
-    k, crossed, settled, s_max, s_min = _scan(t, y, _LEVELS, _BANDS)
+    k, crossed, settled, s_max, s_min = _scan_now(t, y)
     peak, peak_time = float(y[k]), float(t[k] - t_step)
     if scale <= 1e-12 * max(1.0, abs(y_final)):
         return StepMetrics(y_init, y_final, None, 0.0, 0.0, None, 0.0, 0.0, peak, peak_time)

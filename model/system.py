@@ -201,7 +201,20 @@ def _profile_rate(pr: Profile, t: float) -> float:
     return (pr.values[j + 1] - pr.values[j]) / (pr.times[j + 1] - pr.times[j])
 
 
-@lru_cache(maxsize=256)
+def _compiled_ready() -> bool:
+    """Whether this process has the compiled twins that the tables use (compiled or loaded)."""
+    return bool(compiled.static_pressure.signatures and compiled.derive_into.signatures)
+
+
+def _static_p(x1: float, p: ServoParams, fast: bool) -> float:
+    """p2 at one gap: static_pressure's compiled twin (the same bisection, microseconds instead of
+    milliseconds) once it is in this process, else the reference. A server serves the reference
+    path while the compiled one compiles elsewhere: nothing of it must wait for a compile."""
+    if fast:
+        return float(compiled.static_pressure(x1, compiled.pack_params(p)))
+    return float(static_pressure(x1, p))
+
+
 def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
     """The linkage-inverse and feed-forward tables of one parameter set, p2 at 0 mA, the stroke
     and the static friction.
@@ -209,14 +222,18 @@ def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, 
     They depend on the parameters only, so they are cached (ServoParams is frozen): a repeated
     or interactive run with the same parameters skips them. The arrays are read-only.
     """
+    return _tables_of(p, _compiled_ready())
+
+
+@lru_cache(maxsize=256)
+def _tables_of(p: ServoParams, fast: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
     check_assembly(p)
     theta_grid = np.linspace(0.0, p.theta_max, _N_TABLE)
     y_grid = np.asarray(y_of_theta(theta_grid, p))
     raw = feedforward_current(theta_grid, p)
     # out of reach below (the nozzle cannot vent enough: 0 mA) or above (i_max)
     ph = holding_pressure(theta_grid, p)
-    # static_pressure's compiled twin: the same bisection, microseconds instead of milliseconds
-    p_lo = float(compiled.static_pressure(float(gap(0.0, p)), compiled.pack_params(p)))
+    p_lo = _static_p(float(gap(0.0, p)), p, fast)
     iff = np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
     for a in (theta_grid, y_grid, iff):
         a.flags.writeable = False
@@ -239,7 +256,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
         i_target = _ff_target(p, float(sc.target))
         if np.isnan(i_target):
             p_hold = float(holding_pressure(sc.target, p))
-            p_hi = float(compiled.static_pressure(float(gap(p.i_max, p)), compiled.pack_params(p)))
+            p_hi = _static_p(float(gap(p.i_max, p)), p, _compiled_ready())
             tdeg = np.rad2deg(sc.target)
             raise ModelError(
                 f"target = {tdeg:g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA: it needs "
@@ -814,7 +831,14 @@ def warm_up() -> None:
     cache loads them in a fraction of a second, one that does not compiles them (20-25 s).
     A server calls this at start-up so that its first request does not pay either.
     """
-    simulate(ServoParams(), Scenario(kind="angle_step", t_end=0.05))
+    from .metrics import warm_up as metrics_warm_up
+
+    p = ServoParams()
+    # the twins the reference path uses too once they are here (the tables' static pressure, the
+    # metrics' scan): until then it runs their Python forms, so it never waits for a compile
+    compiled.static_pressure(float(gap(0.0, p)), compiled.pack_params(p))
+    metrics_warm_up()
+    simulate(p, Scenario(kind="angle_step", t_end=0.05))
 
 
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:

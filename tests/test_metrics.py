@@ -192,3 +192,17 @@ def test_first_order_settles_for_any_scale(tau, gain, offset):
     m = step_metrics(T, offset + gain * (1 - np.exp(-T / tau)))
     assert m.settled
     assert m.settling_time_2pct == pytest.approx(-tau * np.log(0.02), rel=2e-3, abs=2e-3)
+
+
+def test_the_scan_compiled_and_in_python_agree():
+    """Before the compile (a first start serves at once) the metrics run the scan's Python form."""
+    from model.metrics import _BANDS, _LEVELS, _scan
+
+    t = np.linspace(0, 5, 2001)
+    y = 3 + 2 * (1 - np.exp(-t)) * (1 + 0.2 * np.sin(7 * t) * np.exp(-t))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slow = _scan.py_func(t, y, _LEVELS, _BANDS)
+    fast = _scan(t, y, _LEVELS, _BANDS)
+    assert slow[0] == fast[0]
+    for a, b in zip(slow[1:], fast[1:], strict=True):
+        np.testing.assert_array_equal(a, b)
