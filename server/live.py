@@ -54,6 +54,7 @@ from model.system import (
 )
 from model.units import UnitError, from_si, to_si
 
+from . import warmup
 from .dashboard import scene_feed
 from .settings import Settings
 from .validation import error_item, items_of
@@ -236,7 +237,9 @@ class LiveSession:
         if self.paused or dt <= 0:
             return
         ctx: Context = self.ctx
-        method = COMPILED_METHOD if self.method == "compiled" else self.method
+        method = self.method
+        if method == "compiled":  # the scipy path steps while the compiled one compiles (first start)
+            method = COMPILED_METHOD if warmup.ready() else warmup.REFERENCE_METHOD
         t_end = self.t + dt
         self.x, self.seg, _events_seen, self.h = advance(
             ctx, self.x, self.seg, self.t, t_end, self.h, method=method

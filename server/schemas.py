@@ -285,6 +285,11 @@ class Health(BaseModel):
     dask: bool
     live_sessions: int = Field(0, description="Open live websocket sessions.")
     runs: int = Field(0, description="Simulations running now.")
+    solver_path: Literal["compiled", "scipy"] = Field(
+        "compiled",
+        description="The path the default solver runs on now: 'scipy' while the compiled path is "
+        "compiling (a first start), then 'compiled'.",
+    )
 
 
 class ParamsOut(BaseModel):
@@ -345,6 +350,12 @@ class SimulateOut(BaseModel):
     metrics: dict[str, StepMetricsOut]
     events: list[dict[str, Any]]
     stats: dict[str, Any] = Field(default_factory=dict)
+    solver_path: Literal["compiled", "scipy"] | None = Field(
+        None,
+        description="The path that computed the run: 'compiled' (numba, the default), or 'scipy' (the "
+        "reference path: a scipy method asked for, or LSODA while the compiled path is still compiling "
+        "on a first start).",
+    )
     run: str | None = Field(
         None,
         description="The run's reference in the server's cache of recent runs (keyed by params and "

@@ -9,6 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
 
+from .. import warmup
 from ..schemas import Health
 
 router = APIRouter(tags=["health"])
@@ -40,4 +41,5 @@ async def health(request: Request) -> Health:
         dask=bool(request.app.state.settings.dask_scheduler),
         live_sessions=request.app.state.limiter.live.active(),
         runs=request.app.state.limiter.active,
+        solver_path=warmup.solver_path(),
     )

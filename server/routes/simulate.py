@@ -24,6 +24,7 @@ from pydantic import ValidationError
 from model import ModelError, Scenario, ServoParams
 from model.system import Simulation, iter_simulation
 
+from .. import warmup
 from ..deps import LimiterDep, SettingsDep, get_limiter
 from ..schemas import ErrorOut, SimulateOut, SimulateRequest, StreamRequest
 from ..serialize import jsonable, mat_bytes, result_payload, series_csv
@@ -60,7 +61,8 @@ class Prepared:
 def prepare(req: SimulateRequest, settings: Settings, loc: tuple[str, ...] = ("body",)) -> Prepared:
     """Validate a request into model objects within the server's limits (raises 422 errors)."""
     p = build_params(req.preset, req.params, loc)
-    sc = build_scenario(req.scenario, settings, loc)
+    # the compiled path's scenarios run on the scipy path until the fast path is ready (first start)
+    sc = warmup.scenario_for(build_scenario(req.scenario, settings, loc))
     out = check_output(req.output, sc, settings, loc)
     series = out.pop("series")
     return Prepared(p, sc, out, series)
@@ -109,6 +111,7 @@ def simulate_route(
     if format == "json":
         body = result_payload(r, prep.series)
         body["stats"] = jsonable(r.stats)
+        body["solver_path"] = warmup.path_of(prep.scenario.solver.method)
         body["run"] = _keep(request, r)
         return JSONResponse(body)
     names = list(r.series) if prep.series is None else [s for s in prep.series if s != "t"]

@@ -1,0 +1,106 @@
+"""The first start: serve on the reference (scipy) path while the compiled path compiles elsewhere.
+
+Compiling the model's fast path (numba, :mod:`model.compiled`) takes 20-30 s the first time on a
+machine; later processes load it from numba's disk cache in well under a second. So that a fresh
+install answers at once, the server does not compile in its own process: :func:`start` runs
+:func:`model.system.warm_up` in a child process, which compiles and fills the disk cache, and then
+loads the compiled functions from that cache in a background thread of the server. Until then
+:func:`scenario_for` moves the scenarios of the compiled path to scipy's LSODA over the reference
+right-hand side (the same model, about 20 ms a run), and :func:`solver_path` says which path
+answers; each result and ``GET /api/health`` report it as ``solver_path``.
+
+The state is the process's, not an app's: compiled functions, once loaded, serve every app in the
+process, and one warm-up at a time is enough.
+"""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Literal
+
+from model import Scenario
+from model.system import COMPILED_METHOD
+
+log = logging.getLogger("apu_servo")
+
+SolverPath = Literal["compiled", "scipy"]
+REFERENCE_METHOD = "LSODA"  # the stiff scipy integrator the reference path uses while compiling
+# the child compiles, and exits should the server go away first (it would compile for no one)
+CHILD = """
+import os, threading, time
+parent = os.getppid()
+def watch():
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+threading.Thread(target=watch, daemon=True).start()
+from model.system import warm_up
+warm_up()
+"""
+ROOT = Path(__file__).resolve().parent.parent  # the child imports the same model package (cwd first)
+
+_ready = threading.Event()
+_lock = threading.Lock()
+_thread: threading.Thread | None = None
+
+
+def solver_path() -> SolverPath:
+    """``"compiled"`` once the fast path is loaded in this process, else ``"scipy"``."""
+    return "compiled" if _ready.is_set() else "scipy"
+
+
+def ready() -> bool:
+    return _ready.is_set()
+
+
+def scenario_for(sc: Scenario) -> Scenario:
+    """The scenario as the server runs it now: the compiled path's moves to LSODA until it is ready."""
+    if sc.solver.method != COMPILED_METHOD or _ready.is_set():
+        return sc
+    return sc.model_copy(update={"solver": sc.solver.model_copy(update={"method": REFERENCE_METHOD})})
+
+
+def path_of(method: str) -> SolverPath:
+    """The path a run of ``method`` took."""
+    return "compiled" if method == COMPILED_METHOD else "scipy"
+
+
+def start() -> None:
+    """Make the compiled path ready in the background (once per process; returns at once)."""
+    global _thread
+    with _lock:
+        if _ready.is_set() or (_thread is not None and _thread.is_alive()):
+            return
+        _thread = threading.Thread(target=_warm, name="apu-servo-compile", daemon=True)
+        _thread.start()
+
+
+def wait(timeout: float | None = None) -> bool:
+    """Block until the compiled path is ready (or ``timeout`` passes); whether it is."""
+    return _ready.wait(timeout)
+
+
+def _warm() -> None:
+    from model.system import warm_up
+
+    t0 = time.monotonic()
+    try:
+        # the child compiles and writes numba's disk cache; it holds nothing in this process
+        done = subprocess.run(
+            [sys.executable, "-c", CHILD], cwd=ROOT, capture_output=True, text=True, check=False
+        )
+        if done.returncode != 0:
+            log.warning("compiling the fast path in a child process failed: %s", done.stderr[-2000:])
+        took = time.monotonic() - t0
+        if took > 2.0:
+            log.warning("compiled the model's fast path in %.0f s (cached on disk for later starts)", took)
+        warm_up()  # loads from the cache the child filled (or, had it failed, compiles here)
+        _ready.set()
+        log.info("the compiled path is ready (%.1f s after the start)", time.monotonic() - t0)
+    except Exception:  # never fatal: the reference path keeps serving
+        log.exception("warming up the model's compiled path failed; the scipy path serves")
