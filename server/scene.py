@@ -42,6 +42,7 @@ from model.results import SimResult
 log = logging.getLogger(__name__)
 
 DUCT_R = 0.05  # duct bore / 2 (m); not a model parameter, drawn at a plausible 100 mm
+SCHEMATIC_RISE = 0.03  # the schematic's junction above the cylinder's far side (m)
 FPS = 30.0
 SERIES_KEYS = ("theta", "p2", "y", "current", "F", "gap", "setpoint", "v")
 RUN_NOT_CACHED = "run_not_cached"  # the scene channel's typed error: the page runs again
@@ -207,10 +208,48 @@ class Geometry:
         )
 
 
-def camera_for(g: Geometry) -> tuple[np.ndarray, np.ndarray]:
-    """A three-quarter view of the whole mechanism, a little above it: (position, look_at)."""
-    look_at = np.array([0.5 * g.end_x + 0.085, g.e * 0.4, g.duct_z * 0.4])
-    return look_at + np.array([-0.05, -0.185, 0.175]), look_at
+def scene_bounds(g: Geometry) -> tuple[np.ndarray, np.ndarray]:
+    """The box (low and high corners, m) around the whole drawing: the duct and its plate, the
+    linkage, the cylinder and the schematic above it (with room for the labels)."""
+    top = g.bore_r + SCHEMATIC_RISE + 0.05  # the nozzle, the baffle and their labels
+    lo = np.array([min(-DUCT_R, g.head_x) - 0.02, min(-DUCT_R, g.e - g.bore_r), g.duct_z - DUCT_R])
+    hi = np.array([g.end_x + 0.04, max(DUCT_R, g.e + g.bore_r), top])
+    return lo, hi
+
+
+# the directions the camera looks from (towards the middle of the drawing), z up
+CAMERA_VIEWS: dict[str, tuple[float, float, float]] = {
+    "iso": (-0.45, -1.0, 0.75),
+    "side": (0.0, -1.0, 0.0),
+    "top": (0.0, -0.001, 1.0),
+    "fit": (-0.2, -1.0, 0.35),
+}
+CAMERA_FOV = math.radians(75.0)  # viser's default vertical field of view
+
+
+def camera_for(
+    g: Geometry, view: str = "fit", aspect: float = 1.6, fov: float = CAMERA_FOV
+) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) that frame the whole mechanism from ``view`` (one of CAMERA_VIEWS).
+
+    The camera looks at the middle of :func:`scene_bounds` from the view's direction and stands
+    back just far enough for every corner of that box to fall inside both fields of view
+    (vertical ``fov``, ``aspect`` = width / height of the picture), with a margin.
+    """
+    lo, hi = scene_bounds(g)
+    look_at = 0.5 * (lo + hi)
+    d = np.asarray(CAMERA_VIEWS.get(view, CAMERA_VIEWS["fit"]), dtype=float)
+    d /= np.linalg.norm(d)
+    z = np.array([0.0, 0.0, 1.0])
+    right = np.cross(z, d) if abs(d[2]) < 0.999 else np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(d, right)
+    tan_v = math.tan(0.5 * fov)
+    tan_h = tan_v * max(aspect, 0.2)
+    corners = np.array([[x, y, w] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for w in (lo[2], hi[2])])
+    rel = corners - look_at
+    need = rel @ d + np.maximum(np.abs(rel @ right) / tan_h, np.abs(rel @ up) / tan_v)
+    return look_at + 1.12 * float(need.max()) * d, look_at
 
 
 @dataclass
@@ -233,7 +272,7 @@ class View:
     schematic: bool = True
     labels: bool = True
     arrow_mm_per_n: float = 1.0
-    reset_camera: bool = False
+    camera: str | None = None  # a view of CAMERA_VIEWS to move the camera to at the next frame
 
 
 class ClientScene:
@@ -245,6 +284,7 @@ class ClientScene:
         self.geom = geom
         self.drawn_version = -1
         self.geom_version = -1  # which of the session's geometries the nodes show
+        self.fitted = False  # framed for this client's own picture (its aspect) yet
         self._build_gui()
         self._build_scene()
 
@@ -252,6 +292,8 @@ class ClientScene:
     def _build_gui(self) -> None:
         gui = self.client.gui
         s = self.session
+        with contextlib.suppress(Exception):  # the panel starts as its bar: the scene stays in view
+            gui.main_panel.minimize()
         with gui.add_folder("Playback", expand_by_default=False):
             b_play = gui.add_button("Play")
             b_pause = gui.add_button("Pause")
@@ -261,7 +303,9 @@ class ClientScene:
             c_schem = gui.add_checkbox("Schematic", initial_value=True)
             c_labels = gui.add_checkbox("Labels", initial_value=True)
             s_arrow = gui.add_slider("Load arrow mm/N", min=0.0, max=3.0, step=0.1, initial_value=1.0)
-            b_cam = gui.add_button("Reset camera")
+        with gui.add_folder("Camera", expand_by_default=True):
+            b_cam = gui.add_button("Reset camera (fit)")
+            b_views = gui.add_button_group("View", options=("side", "top", "iso", "fit"))
         with gui.add_folder("Readout", expand_by_default=False):
             self.gui_readout = gui.add_markdown("waiting for a run")
 
@@ -282,17 +326,29 @@ class ClientScene:
         c_labels.on_update(view_setter("labels", c_labels))
         s_arrow.on_update(view_setter("arrow_mm_per_n", s_arrow))
 
-        def reset_cam(_: Any) -> None:
+        def camera_to(view: str) -> None:
             with s.lock:
-                s.view.reset_camera = True
+                s.view.camera = view
                 s.version += 1
 
-        b_cam.on_click(reset_cam)
+        b_cam.on_click(lambda _: camera_to("fit"))
+        b_views.on_click(lambda ev: camera_to(str(ev.target.value)))
 
-    def set_camera(self) -> None:
-        position, look_at = camera_for(self.geom)
-        self.client.camera.look_at = look_at
-        self.client.camera.position = position
+    def set_camera(self, view: str = "fit") -> None:
+        cam = self.client.camera
+        aspect, fov = 1.6, CAMERA_FOV
+        with contextlib.suppress(Exception):
+            aspect, fov = float(cam.aspect), float(cam.fov)
+        position, look_at = camera_for(self.geom, view, aspect, fov)
+        cam.up_direction = (0.0, 0.0, 1.0)
+        cam.look_at = look_at
+        cam.position = position
+
+    def _camera_known(self) -> bool:
+        try:
+            return float(self.client.camera.aspect) > 0
+        except (AssertionError, ZeroDivisionError):  # the client has not reported its camera yet
+            return False
 
     # --- the scene -----------------------------------------------------------------------------
     def _build_scene(self) -> None:
@@ -442,28 +498,33 @@ class ClientScene:
     def _build_schematic(self, r: str) -> None:
         """Supply -> fixed orifice -> junction -> chamber port, and junction -> nozzle -> baffle.
 
-        Drawn on the far side of the cylinder (+y) so that it shows above the cylinder from the
-        default camera; diameters x10, the gap x100.
+        Drawn upright above the cylinder's closed end, in the vertical plane of the stroke axis,
+        so that it faces the side and the default views; diameters x10, the gap x100. The labels
+        sit on alternate sides of the pipes (the orifice's below, the supply's beyond its end,
+        the nozzle's left of it, the gap's right of the baffle) so that they do not collide.
         """
         sc = self.client.scene
         g = self.geom
         p = g.params
-        z = 0.0
+        y0 = g.e
         mag = 10.0
         pipe = (110, 110, 120)
         dark = (60, 60, 70)
-        port = np.array([g.end_x + 0.004, g.e, z])
-        jx, jy = g.end_x + 0.012, g.e + g.bore_r + 0.03  # the junction
-        ox = jx - 0.035  # the fixed orifice, on the supply branch (towards -x)
-        sx = jx - 0.075  # the supply
+
+        def at(x: float, h: float) -> list[float]:
+            return [x, y0, h]
+
+        jx, jz = g.end_x + 0.012, g.bore_r + SCHEMATIC_RISE  # the junction, above the port
+        ox = jx - 0.04  # the fixed orifice, on the supply branch (towards -x)
+        sx = jx - 0.085  # the supply
         self.sch_nodes = []
         segs = np.array(
             [
-                [port, [jx, g.e, z]],
-                [[jx, g.e, z], [jx, jy, z]],  # up to the junction
-                [[jx, jy, z], [ox + 0.008, jy, z]],  # junction to the orifice
-                [[ox - 0.008, jy, z], [sx, jy, z]],  # orifice to the supply
-                [[jx, jy, z], [jx, jy + 0.018, z]],  # junction to the nozzle
+                [[g.end_x + 0.004, y0, 0.0], at(jx, 0.0)],
+                [at(jx, 0.0), at(jx, jz)],  # up to the junction
+                [at(jx, jz), at(ox + 0.008, jz)],  # junction to the orifice
+                [at(ox - 0.008, jz), at(sx, jz)],  # orifice to the supply
+                [at(jx, jz), at(jx, jz + 0.018)],  # junction to the nozzle
             ]
         )
         self.sch_nodes.append(
@@ -478,61 +539,61 @@ class ClientScene:
                     f"{r}/schematic/orifice{side}",
                     dimensions=(0.004, 0.007, 0.007),
                     color=dark,
-                    position=(ox, jy + side * (d1v / 2 + 0.0035), z),
+                    position=at(ox, jz + side * (d1v / 2 + 0.0035)),
                 )
             )
+        small = {"font_screen_scale": 0.7}
         self.sch_nodes.append(
             sc.add_label(
                 f"{r}/schematic/l_orifice",
-                f"fixed orifice d1 = {p.d1 * 1e3:.2f} mm",
-                position=(ox, jy - 0.008, z),
+                f"orifice d1 = {p.d1 * 1e3:.2f} mm",
+                position=at(ox, jz - d1v / 2 - 0.009),
                 anchor="top-center",
-                font_screen_scale=0.7,
+                **small,
             )
         )
         self.sch_nodes.append(
             sc.add_label(
                 f"{r}/schematic/l_supply",
                 f"supply p1 = {p.p1 / 1e3:.1f} kPa abs",
-                position=(sx, jy, z),
+                position=at(sx - 0.003, jz),
                 anchor="center-right",
-                font_screen_scale=0.7,
+                **small,
             )
         )
         d2v = max(p.d2 * mag, 0.004)
-        self.nozzle_tip = jy + 0.03
+        self.nozzle_tip = jz + 0.03
         self.sch_nodes.append(
             sc.add_cylinder(
                 f"{r}/schematic/nozzle",
                 radius=d2v / 2 * 0.6 + 0.002,
                 height=0.012,
                 color=dark,
-                wxyz=quat_z_to(np.array([0, 1, 0])),
-                position=(jx, self.nozzle_tip - 0.006, z),
+                position=at(jx, self.nozzle_tip - 0.006),
             )
         )
         self.baffle = sc.add_box(
             f"{r}/schematic/baffle",
-            dimensions=(d2v + 0.02, 0.004, 0.012),
+            dimensions=(d2v + 0.02, 0.012, 0.004),
             color=(200, 120, 40),
-            position=(jx, self.nozzle_tip + 0.01, z),
+            position=at(jx, self.nozzle_tip + 0.01),
         )
         self.sch_nodes.append(self.baffle)
         self.sch_nodes.append(
             sc.add_label(
                 f"{r}/schematic/l_nozzle",
-                f"nozzle d2 = {p.d2 * 1e3:.2f} mm and baffle",
-                position=(jx - d2v / 2 - 0.012, self.nozzle_tip - 0.004, z),
+                f"nozzle d2 = {p.d2 * 1e3:.2f} mm",
+                position=at(jx - d2v / 2 - 0.006, self.nozzle_tip - 0.006),
                 anchor="center-right",
-                font_screen_scale=0.7,
+                **small,
             )
         )
         self.l_gap = sc.add_label(
             f"{r}/schematic/l_gap",
             "gap",
-            position=(jx - d2v / 2 - 0.012, self.nozzle_tip + 0.012, z),
-            anchor="center-right",
-            font_screen_scale=0.7,
+            position=at(jx + d2v / 2 + 0.014, self.nozzle_tip + 0.01),
+            anchor="center-left",
+            **small,
         )
         self.sch_nodes.append(self.l_gap)
 
@@ -558,8 +619,12 @@ class ClientScene:
         gauge = f.p2 - p.p0
         full = max(p.p1 - p.p0, 1.0)
         with self.client.atomic():
-            if view.reset_camera:
-                self.set_camera()
+            camera = view.camera
+            if camera is None and not self.fitted and self._camera_known():
+                camera = "fit"  # the first frame once the client said its picture's size
+            if camera:
+                self.set_camera(camera)
+                self.fitted = True
             self.plate.wxyz = quat_about_z(f.theta)
             self.crank.wxyz = quat_about_z(f.theta + p.b0)
             self.j_o.position = o
@@ -582,7 +647,7 @@ class ClientScene:
             )
             self.arrow.visible = abs(f.F * k) > 2e-3
             gap_drawn = min(max(f.gap, 0.0) * 100.0, 0.04)
-            self.baffle.position = (g.end_x + 0.012, self.nozzle_tip + 0.002 + gap_drawn, 0.0)
+            self.baffle.position = (g.end_x + 0.012, g.e, self.nozzle_tip + 0.002 + gap_drawn)
             for n in (self.duct, self.plate):
                 n.visible = view.duct
             for n in self.sch_nodes:
@@ -770,11 +835,16 @@ class SceneHub:
         self._owner: dict[int, str] = {}
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
-        position, look_at = camera_for(Geometry.of(ServoParams()))
+        # the whole mechanism in view at the start, the scene's own panel minimised to its bar
+        # (it would cover a third of the picture; one click opens it)
+        position, look_at = camera_for(Geometry.of(ServoParams()), "fit", 1.6, server.initial_camera.fov)
         server.initial_camera.position = tuple(position)
         server.initial_camera.look_at = tuple(look_at)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
         with contextlib.suppress(Exception):
             server.gui.configure_theme(control_width="small", show_share_button=False, dark_mode=False)
+        with contextlib.suppress(Exception):
+            server.gui.main_panel.minimize()
 
     # --- sessions --------------------------------------------------------------------------------
     def session(self, sid: str) -> SceneSession:
@@ -901,7 +971,7 @@ class SceneHub:
                 version, gv = s.version, s.geom_version
                 frame = s.frame()
                 view = View(**vars(s.view))
-                s.view.reset_camera = False
+                s.view.camera = None
                 params = s.params
             for cs in clients:
                 if cs.geom_version != gv:
@@ -909,7 +979,7 @@ class SceneHub:
                     cs._build_scene()
                     cs.geom_version = gv
                     cs.drawn_version = -1
-                if cs.drawn_version == version and not view.reset_camera:
+                if cs.drawn_version == version and not view.camera:
                     continue
                 try:
                     cs.draw(frame, view)
