@@ -6,6 +6,7 @@ export function say(text, kind = "info") {
   m.hidden = !text;
   m.textContent = text || "";
   m.className = `message ${kind}`;
+  delete m.dataset.source;
 }
 
 export function errorText(status, body) {
@@ -39,12 +40,12 @@ export async function api(path, body, { method = "POST" } = {}) {
 }
 
 export function markBad(err) {
-  for (const el of $$(".prow input.bad, fieldset input.bad")) el.classList.remove("bad");
+  for (const el of $$(".prow input.bad, fieldset input.bad")) { el.classList.remove("bad"); el.removeAttribute("title"); }
   const items = (err?.body && Array.isArray(err.body.detail)) ? err.body.detail : [];
   for (const d of items) {
     const loc = d.loc || [];
     const name = loc[loc.length - 1];
     const el = document.querySelector(`[data-param="${name}"]`) || document.querySelector(`[data-scenario="${name}"]`);
-    if (el) el.classList.add("bad");
+    if (el) { el.classList.add("bad"); el.title = d.msg || ""; }  // the server's message, at the field
   }
 }

@@ -10,12 +10,12 @@
  */
 import { $, $$, S } from "./state.js";
 import { api, say } from "./api.js";
-import { applyQuery, buildController, buildPanel, resetController, scenarioChanged, setPreset, shareQuery, versionNote } from "./panel.js";
+import { applyQuery, buildController, buildPanel, filterParams, resetController, scenarioChanged, setPreset, shareQuery, versionNote } from "./panel.js";
 import { autoRun, clearCompare, exportCsv, exportJson, keepRun, runNow } from "./runs.js";
 import { drawPlots } from "./plots.js";
 import { setPlaying, setTime } from "./playback.js";
 import { connectScene } from "./scene.js";
-import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
+import { liveModeChanged, liveSliderMoved, loadReach, startLive, stopLive } from "./live.js";
 import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
 
@@ -38,18 +38,17 @@ async function main() {
     history.replaceState(null, "", url);
     try { await navigator.clipboard.writeText(url); say(`Link copied: ${url}`, "ok"); } catch { say(`Share this link: ${url}`, "ok"); }
   });
-  $("#preset").addEventListener("change", () => setPreset($("#preset").value));
-  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); resetController(); say("Parameters and gains reset to the preset's values."); });
+  // a preset change and a reset are changes like any other: they re-run (auto-run), and the
+  // message they replace (a stale error) goes
+  $("#preset").addEventListener("change", () => { setPreset($("#preset").value); say(`Preset ${$("#preset").value}.`); autoRun(); });
+  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); resetController(); say("Parameters and gains reset to the preset's values."); autoRun(); });
   $("#sc-kind").addEventListener("change", () => { scenarioChanged(); autoRun(); });
   for (const id of ["#sc-target", "#sc-current", "#sc-tend", "#sc-start"]) $(id).addEventListener("change", autoRun);
-  $("#param-filter").addEventListener("input", () => {
-    const q = $("#param-filter").value.toLowerCase();
-    $$(".prow").forEach((r) => { r.hidden = q && !(r.dataset.name.toLowerCase().includes(q) || (r.title || "").toLowerCase().includes(q)); });
-  });
+  $("#param-filter").addEventListener("input", () => filterParams($("#param-filter").value));
   for (const b of $$("[data-study]")) b.addEventListener("click", () => runStudy(b.dataset.study));
   $("#live-toggle").addEventListener("click", () => (S.live ? stopLive() : startLive()));
-  $("#live-mode").addEventListener("change", () => { liveSliderSetup(); if (S.live) { S.live.send(JSON.stringify({ type: "mode", value: $("#live-mode").value })); S.live.send(JSON.stringify(liveValue())); } });
-  $("#live-slider").addEventListener("input", () => { const m = liveValue(); if (S.live && S.live.readyState === 1) S.live.send(JSON.stringify(m)); });
+  $("#live-mode").addEventListener("change", liveModeChanged);
+  $("#live-slider").addEventListener("input", liveSliderMoved);
   $("#demo-start").addEventListener("click", () => demoGo(0));
   $("#demo-next").addEventListener("click", () => demoGo(S.demo + 1));
   $("#demo-prev").addEventListener("click", () => demoGo(S.demo - 1));
@@ -57,6 +56,7 @@ async function main() {
   window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
 
   connectScene();
+  watchSolverPath();
   drawPlots();
   try {
     S.meta = await api("/api/params", null, { method: "GET" });
@@ -65,12 +65,28 @@ async function main() {
   buildController();
   labelStudies();
   scenarioChanged();
+  loadReach();  // the live slider's reachable range, from the static chain
   const q = new URLSearchParams(location.search);
   applyQuery(q);
   document.body.dataset.ready = "1";
   await runNow({ play: true });
   const note = versionNote(q);
   if (note) say(note, "error");
+}
+
+/** Show which path the server's runs take: "scipy" on a first start while the compiled path
+ *  compiles (GET /api/health says when it is ready), then "compiled". */
+async function watchSolverPath() {
+  let path = null;
+  try { path = (await api("/api/health", null, { method: "GET" })).solver_path; } catch { /* the server is away: try again */ }
+  const el = $("#solver-path");
+  if (path) {
+    el.hidden = false;
+    el.textContent = path === "compiled" ? "solver: compiled" : "solver: scipy (compiling the fast path)";
+    el.classList.toggle("scipy", path !== "compiled");
+    document.body.dataset.solverPath = path;
+  }
+  if (path !== "compiled") setTimeout(watchSolverPath, 3000);
 }
 
 // for the browser tests and the console: the page's state and its clock

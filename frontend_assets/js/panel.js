@@ -1,11 +1,38 @@
 /* The parameter panel, the scenario and controller forms, the share link. */
 import { $, $$, S, fmt, fromDisplay, toDisplay } from "./state.js";
 import { autoRun } from "./runs.js";
+import { liveParam } from "./live.js";
 
+/** What goes to the server for a typed value: a plain number in the display unit (as a unit
+ *  string), or the text as typed ("0.75mm", "1,5"): the server parses it or says why not. */
 export function withUnit(value, disp, unit) {
   const v = String(value).trim();
+  if (v === "" || !Number.isFinite(Number(v))) return v;
   if (!disp || disp === "1" || disp === unit) return Number(v);
   return `${v} ${disp}`;
+}
+
+/** A parameter was edited: during a live session it is applied live, otherwise the case re-runs. */
+function paramEdited(name, input) {
+  markChanged(); input.classList.remove("bad"); input.removeAttribute("title");
+  if (S.live) {
+    const r = paramRows().find((x) => x.name === name);
+    const v = r.choices?.length ? input.value : input.value.trim() === "" && r.nullable ? null : withUnit(input.value, r.display_unit, r.unit);
+    liveParam(name, v);
+  } else autoRun();
+}
+
+/** The parameter filter: rows whose name or description matches, and only the groups with one. */
+export function filterParams(text) {
+  const q = text.trim().toLowerCase();
+  for (const g of $$("#params .group")) {
+    let any = false;
+    for (const r of g.querySelectorAll(".prow")) {
+      r.hidden = !!q && !(r.dataset.name.toLowerCase().includes(q) || (r.title || "").toLowerCase().includes(q));
+      any ||= !r.hidden;
+    }
+    g.hidden = !any;
+  }
 }
 
 export function paramRows() { return S.meta ? S.meta.parameters : []; }
@@ -42,7 +69,7 @@ export function buildPanel() {
         if (r.nullable) input.placeholder = "auto";
       }
       input.dataset.param = n; input.id = `p-${n}`;
-      input.addEventListener("change", () => { markChanged(); input.classList.remove("bad"); autoRun(); });
+      input.addEventListener("change", () => paramEdited(n, input));
       const unit = r.display_unit && r.display_unit !== "1" ? r.display_unit : "";
       row.innerHTML = `<label class="pname" for="p-${n}">${n}</label>`;
       row.appendChild(input);
@@ -89,10 +116,6 @@ export function controller() {
     const el = document.getElementById(`c-${d.name}`);
     if (!el || ctrlValue(el) === el.dataset.default) continue;
     if (el.type === "checkbox") { out[d.name] = el.checked; continue; }
-    if (!Number.isFinite(Number(el.value))) {
-      el.classList.add("bad");
-      throw Object.assign(new Error(`Bad value: controller ${d.name} = "${el.value}" is not a number (${d.display_unit})`), { status: 422 });
-    }
     out[d.name] = withUnit(el.value, d.display_unit, d.unit);
   }
   return out;
@@ -139,7 +162,8 @@ export function setParam(name, displayValue) {
   markChanged();
 }
 
-/** The parameter overrides (unit strings) that differ from the preset; throws on text that is no number. */
+/** The parameter overrides that differ from the preset: unit strings, or the text as typed (the
+ *  server reads "0.75mm" and names the field of anything it cannot read). */
 export function overrides() {
   const vals = presetValues($("#preset").value);
   const out = {};
@@ -149,12 +173,7 @@ export function overrides() {
     if (el.value === displayValueOf(r, vals[r.name])) continue;
     if (r.choices?.length) { out[r.name] = el.value; continue; }
     const txt = el.value.trim();
-    if (txt === "") { if (r.nullable) continue; }
-    if (txt === "" || !Number.isFinite(Number(txt))) {
-      el.classList.add("bad");
-      throw Object.assign(new Error(`Bad value: ${r.name} = "${el.value}" is not a number` +
-        (r.display_range ? `; allowed range ${r.display_range[0]} .. ${r.display_range[1]} ${r.display_unit}` : "")), { status: 422 });
-    }
+    if (txt === "" && r.nullable) continue;
     out[r.name] = withUnit(txt, r.display_unit, r.unit);
   }
   return out;
@@ -162,10 +181,9 @@ export function overrides() {
 
 export function scenario() {
   const kind = $("#sc-kind").value;
-  const sc = { kind, t_end: Number($("#sc-tend").value), start: $("#sc-start").value };
-  if (!Number.isFinite(sc.t_end)) throw Object.assign(new Error(`Bad value: t_end = "${$("#sc-tend").value}" is not a number of seconds`), { status: 422 });
-  if (kind === "current_step") sc.current = `${$("#sc-current").value.trim()} mA`;
-  else sc.target = `${$("#sc-target").value.trim()} deg`;
+  const sc = { kind, t_end: withUnit($("#sc-tend").value, "s", "s"), start: $("#sc-start").value };
+  if (kind === "current_step") sc.current = withUnit($("#sc-current").value, "mA", "A");
+  else sc.target = withUnit($("#sc-target").value, "deg", "rad");
   const c = kind === "angle_step" ? controller() : {};
   if (Object.keys(c).length) sc.controller = c;
   return sc;
@@ -232,7 +250,8 @@ export function paramsSI(overridesDisplay) {
   const out = { ...presetValues($("#preset").value) };
   for (const r of paramRows()) {
     const el = document.getElementById(`p-${r.name}`);
-    if (el && r.name in overridesDisplay && !(r.choices?.length)) out[r.name] = fromDisplay(Number(el.value), r);
+    const v = el ? Number(el.value) : Number.NaN;  // a unit string keeps the preset's (display only)
+    if (el && r.name in overridesDisplay && !(r.choices?.length) && Number.isFinite(v)) out[r.name] = fromDisplay(v, r);
   }
   return out;
 }

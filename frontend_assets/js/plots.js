@@ -62,7 +62,7 @@ export function drawPlots(liveData) {
       title: `${spec.title} (${seriesUnit(spec.key)})`, width: plotWidth(), height: h,
       legend: { show: false }, cursor: { drag: { x: false, y: false }, sync: { key: "apu" } },
       scales: { x: { time: false } },
-      axes: [{ label: "", size: 28 }, { size: 52, space: 16 }],
+      axes: [{ label: "", size: 28 }, { space: 16, size: (_u, vals) => 18 + 7 * Math.max(4, ...(vals || []).map((v) => String(v).length)) }],
       series,
     }, data, div);
     const cur = document.createElement("div"); cur.className = "cursor"; u.over.appendChild(cur);
