@@ -16,19 +16,49 @@ export function connectScene() {
   // The relay reads the id from the viser client's websocket query; the cookie is a fallback.
   // biome-ignore lint/suspicious/noDocumentCookie: the relay's fallback, one cookie scoped to /viser
   document.cookie = `apu_scene=${S.sid}; path=/viser; SameSite=Strict`;
-  $("#scene").src = `/viser/?websocket=${encodeURIComponent(wsUrl(`/viser?session=${S.sid}`))}`;
+  loadSceneClient();
   openSceneChannel();
+}
+
+/** (Re)load the 3D client in its iframe, linked to this page's session. */
+function loadSceneClient() {
+  S.sceneLoaded = performance.now();
+  $("#scene").src = `/viser/?websocket=${encodeURIComponent(wsUrl(`/viser?session=${S.sid}`))}&r=${Math.round(S.sceneLoaded)}`;
+}
+
+// viser's client does not come back by itself after the server went away (it stays "Inactive"):
+// when the page's channel reconnects, or the server reports no 3D client for a while, the page
+// loads the client again, so the scene recovers without a reload of the page
+const NO_CLIENT_GRACE_MS = 8000;
+let noClientTimer = null;
+let grace = NO_CLIENT_GRACE_MS;  // doubles at each reload that did not help (a slow machine)
+
+function watchClients(clients) {
+  clearTimeout(noClientTimer);
+  if (clients > 0) { grace = NO_CLIENT_GRACE_MS; return; }
+  noClientTimer = setTimeout(() => {
+    if (S.sceneClients === 0 && S.sceneWs?.readyState === 1) {
+      $("#scene-status").textContent = "scene: reconnecting the 3D client";
+      loadSceneClient();
+      grace = Math.min(2 * grace, 60000);
+      watchClients(0);
+    }
+  }, Math.max(grace - (performance.now() - S.sceneLoaded), 1000));
 }
 
 export function openSceneChannel() {
   const ws = new WebSocket(wsUrl(`/dashboard/scene?session=${S.sid}`));
   S.sceneWs = ws;
-  ws.onopen = () => { if (S.run) sendRun(); };
+  ws.onopen = () => {
+    if (S.sceneDropped) { S.sceneDropped = false; loadSceneClient(); }  // the server came back
+    if (S.run) sendRun();
+  };
   ws.onmessage = (ev) => {
     const m = JSON.parse(ev.data);
     if (m.type === "hello") {
       S.sceneClients = m.clients;
       $("#scene-status").textContent = m.clients > 0 ? "scene: connected" : "scene: waiting for the 3D client";
+      watchClients(m.clients);
       if (m.clients > 0 && S.run) sendRun();
     } else if (m.type === "command") {
       if (m.action === "play") setPlaying(true);
@@ -44,7 +74,9 @@ export function openSceneChannel() {
   };
   ws.onclose = () => {
     if (ws.gaveUp) return;
-    $("#scene-status").textContent = "scene: reconnecting";
+    S.sceneDropped = true;
+    clearTimeout(noClientTimer);
+    $("#scene-status").textContent = "scene: the server is away; reconnecting";
     setTimeout(openSceneChannel, 2000);
   };
 }
