@@ -284,7 +284,7 @@ class ClientScene:
         self.geom = geom
         self.drawn_version = -1
         self.geom_version = -1  # which of the session's geometries the nodes show
-        self.fitted = False  # framed for this client's own picture (its aspect) yet
+        self.fitted_aspect: float | None = None  # the aspect of the picture last framed for
         self._build_gui()
         self._build_scene()
 
@@ -303,7 +303,7 @@ class ClientScene:
             c_schem = gui.add_checkbox("Schematic", initial_value=True)
             c_labels = gui.add_checkbox("Labels", initial_value=True)
             s_arrow = gui.add_slider("Load arrow mm/N", min=0.0, max=3.0, step=0.1, initial_value=1.0)
-        with gui.add_folder("Camera", expand_by_default=True):
+        with gui.add_folder("Camera", expand_by_default=False):
             b_cam = gui.add_button("Reset camera (fit)")
             b_views = gui.add_button_group("View", options=("side", "top", "iso", "fit"))
         with gui.add_folder("Readout", expand_by_default=False):
@@ -344,11 +344,11 @@ class ClientScene:
         cam.look_at = look_at
         cam.position = position
 
-    def _camera_known(self) -> bool:
+    def _aspect(self) -> float | None:
         try:
-            return float(self.client.camera.aspect) > 0
+            return float(self.client.camera.aspect)
         except (AssertionError, ZeroDivisionError):  # the client has not reported its camera yet
-            return False
+            return None
 
     # --- the scene -----------------------------------------------------------------------------
     def _build_scene(self) -> None:
@@ -620,11 +620,16 @@ class ClientScene:
         full = max(p.p1 - p.p0, 1.0)
         with self.client.atomic():
             camera = view.camera
-            if camera is None and not self.fitted and self._camera_known():
-                camera = "fit"  # the first frame once the client said its picture's size
+            aspect = self._aspect()
+            if (
+                camera is None
+                and aspect
+                and (self.fitted_aspect is None or abs(aspect / self.fitted_aspect - 1.0) > 0.1)
+            ):
+                camera = "fit"  # the client said its picture's size, or it changed: frame for it
             if camera:
                 self.set_camera(camera)
-                self.fitted = True
+                self.fitted_aspect = aspect
             self.plate.wxyz = quat_about_z(f.theta)
             self.crank.wxyz = quat_about_z(f.theta + p.b0)
             self.j_o.position = o
@@ -837,7 +842,8 @@ class SceneHub:
         server.on_client_disconnect(self._on_disconnect)
         # the whole mechanism in view at the start, the scene's own panel minimised to its bar
         # (it would cover a third of the picture; one click opens it)
-        position, look_at = camera_for(Geometry.of(ServoParams()), "fit", 1.6, server.initial_camera.fov)
+        # (an aspect of 1: the page's scene is at least as wide as it is tall)
+        position, look_at = camera_for(Geometry.of(ServoParams()), "fit", 1.0, server.initial_camera.fov)
         server.initial_camera.position = tuple(position)
         server.initial_camera.look_at = tuple(look_at)
         server.initial_camera.up = (0.0, 0.0, 1.0)
