@@ -416,4 +416,12 @@ def test_the_scene_comes_back_after_a_server_restart(page: Any, server: Server) 
     page.click("#run")
     _wait_run_after(page, n)
     _scene_connected(page)
+    # the plate is drawn again (the first pixels follow a one-time shader compile)
+    from api_tests.test_browser_dashboard import _dismiss_notice, _scene_drawn, _scene_pixels
+
+    deadline = time.monotonic() + 180
+    while not _scene_drawn(_scene_pixels(page)):
+        assert time.monotonic() < deadline, "the scene connected again but draws nothing"
+        _dismiss_notice(page)
+        page.wait_for_timeout(1000)
     page.screenshot(path=str(ARTIFACTS / "fixes-after-restart.png"))
