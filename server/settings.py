@@ -35,8 +35,8 @@ class Settings(BaseSettings):
         0,
         ge=0,
         le=65535,
-        description="viser's own port, always bound to 127.0.0.1 (0 = any free: browsers reach it "
-        "through the public port, and two servers on one host need differ only in --port).",
+        description="viser's internal port, always on 127.0.0.1 (0, the default: a free one, so that "
+        "two servers on one host need only different --port).",
     )
     viser: bool = Field(True, description="Start the 3D scene (viser) with the app.")
     data_dir: Path = Field(
