@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -26,6 +28,8 @@ __all__ = [
     "FORMAT_VERSION",
     "csv_comment",
     "error_line",
+    "f32_body",
+    "f32_decode",
     "jsonable",
     "mat_bytes",
     "result_payload",
@@ -156,3 +160,49 @@ def _mat_struct(m: dict[str, Any]) -> dict[str, Any]:
 def result_payload(result: Any, series: list[str] | None = None) -> dict[str, Any]:
     """The JSON body of a simulation: the versions, params, scenario, units, series and metrics."""
     return stamped(jsonable(result.to_dict(series)))
+
+
+F32_MEDIA_TYPE = "application/x-apu-f32"
+"""The media type of :func:`f32_body`."""
+
+
+def f32_body(result: Any, series: list[str] | None, extra: dict[str, Any]) -> bytes:
+    """A compact binary body of a simulation: what a plot needs, a tenth of the JSON's bytes.
+
+    Layout: a little-endian uint32 ``n`` (the length of the header), ``n`` bytes of UTF-8 JSON
+    (padded with spaces to a multiple of 4), then one little-endian float32 array per series of
+    ``header["series"]``, each ``header["n"]`` samples, in that order (NaN where the JSON has
+    null). The header is the JSON body without its series: the versions, params, scenario,
+    units, display units, metrics, events, plus ``extra`` (the run's reference, solver stats).
+
+    >>> import struct, types
+    >>> r = types.SimpleNamespace(t=np.array([0.0, 1.0]), series={"p2": np.array([1.0, 2.0])},
+    ...     to_dict=lambda s: {"series": {"t": [0.0, 1.0], "p2": [1.0, 2.0]}, "units": {}})
+    >>> body = f32_body(r, ["p2"], {"run": "x"})
+    >>> header, cols = f32_decode(body)
+    >>> header["series"], header["n"], cols["p2"].tolist()
+    (['t', 'p2'], 2, [1.0, 2.0])
+    """
+    names = ["t", *(list(result.series) if series is None else [s for s in series if s != "t"])]
+    head = {k: v for k, v in result.to_dict([]).items() if k != "series"}
+    head = stamped(jsonable({**head, **extra}))
+    head["units"] = {k: SERIES[k][0] for k in names}
+    head["display_units"] = {k: SERIES[k][1] for k in names}
+    head["series"] = names
+    head["n"] = len(result.t)
+    text = json.dumps(head, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)
+    cols = [np.asarray(result.t if k == "t" else result.series[k], dtype="<f4") for k in names]
+    return struct.pack("<I", len(text)) + text + b"".join(c.tobytes() for c in cols)
+
+
+def f32_decode(body: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The header and the float32 columns of an :func:`f32_body` (a client's reader, for tests)."""
+    (n,) = struct.unpack_from("<I", body, 0)
+    head = json.loads(body[4 : 4 + n])
+    m = head["n"]
+    cols = {
+        k: np.frombuffer(body, dtype="<f4", count=m, offset=4 + n + 4 * m * i)
+        for i, k in enumerate(head["series"])
+    }
+    return head, cols

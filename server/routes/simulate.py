@@ -26,7 +26,7 @@ from model.system import Simulation, iter_simulation
 
 from ..deps import LimiterDep, SettingsDep, get_limiter
 from ..schemas import ErrorOut, SimulateOut, SimulateRequest, StreamRequest
-from ..serialize import jsonable, mat_bytes, result_payload, series_csv
+from ..serialize import F32_MEDIA_TYPE, f32_body, jsonable, mat_bytes, result_payload, series_csv
 from ..settings import Settings
 from ..validation import (
     StreamOver,
@@ -83,8 +83,14 @@ def _keep(request: Request, r: Any) -> str | None:
     responses={
         **ERRORS,
         200: {
-            "content": {"text/csv": {}, "application/x-matlab-data": {}, "application/x-ndjson": {}},
-            "description": "The series, units and metrics (JSON), or a CSV / .mat / NDJSON download.",
+            "content": {
+                "text/csv": {},
+                "application/x-matlab-data": {},
+                "application/x-ndjson": {},
+                F32_MEDIA_TYPE: {},
+            },
+            "description": "The series, units and metrics (JSON), or a CSV / .mat / NDJSON download, "
+            "or the compact float32 body (f32).",
         },
     },
     summary="Run one simulation",
@@ -95,13 +101,17 @@ def simulate_route(
     settings: SettingsDep,
     limiter: LimiterDep,
     format: Annotated[
-        Literal["json", "csv", "mat", "ndjson"], Query(description="json, csv, mat or ndjson")
+        Literal["json", "csv", "mat", "ndjson", "f32"],
+        Query(description="json, csv, mat, ndjson or f32 (compact binary)"),
     ] = "json",
 ) -> Response:
     """Simulate and return the series (SI), their units and display units, and the step metrics
     of p2, y and theta. ``?format=csv`` gives one column per series with units in the header;
     ``?format=mat`` a MATLAB file with one variable per series and a ``metrics`` struct;
-    ``?format=ndjson`` one JSON object per sample (``{"t": ..., "p2": ...}``), SI. The JSON's
+    ``?format=ndjson`` one JSON object per sample (``{"t": ..., "p2": ...}``), SI;
+    ``?format=f32`` a compact binary body (a JSON header, then little-endian float32 arrays of
+    the requested series: :func:`server.serialize.f32_body`), for a page that redraws while a
+    slider moves. The JSON's
     ``run`` is the reference of the run in the server's run cache, which the 3D scene shows."""
     prep = prepare(req, settings)
     with limiter.run():
@@ -111,6 +121,9 @@ def simulate_route(
         body["stats"] = jsonable(r.stats)
         body["run"] = _keep(request, r)
         return JSONResponse(body)
+    if format == "f32":
+        extra = {"stats": r.stats, "run": _keep(request, r)}
+        return Response(f32_body(r, prep.series, extra), media_type=F32_MEDIA_TYPE)
     names = list(r.series) if prep.series is None else [s for s in prep.series if s != "t"]
     cols = {"t": r.t, **{k: r.series[k] for k in names}}
     if format == "ndjson":
