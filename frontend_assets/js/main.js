@@ -6,18 +6,23 @@
  * (the run's reference in the server's run cache) and the time it is at, over WS /dashboard/scene.
  *
  * Modules: state (S, units), api (REST, messages), panel (parameters, scenario, share link), runs,
- * plots, playback, scene (the scene link), live, studies, demo.
+ * plots, playback, scene (the scene link), live, studies, demo; whatif (the sliders' instant
+ * runs), analysis (signals, XY, difference, linearisation, batches), pagestate (the share link and
+ * the session file).
  */
 import { $, $$, S } from "./state.js";
 import { api, say } from "./api.js";
-import { applyQuery, buildController, buildPanel, resetController, scenarioChanged, setPreset, shareQuery, versionNote } from "./panel.js";
-import { autoRun, clearCompare, exportCsv, exportJson, keepRun, runNow } from "./runs.js";
+import { applyQuery, buildController, buildPanel, resetController, scenarioChanged, setPreset, versionNote } from "./panel.js";
+import { autoRun, clearCompare, deleteKept, exportCsv, exportJson, exportPng, hideKept, keepRun, renameKept, runNow } from "./runs.js";
 import { drawPlots } from "./plots.js";
 import { setPlaying, setTime } from "./playback.js";
 import { connectScene } from "./scene.js";
 import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
 import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
+import { addSliders, sliderFollows, syncSliders, whatIf } from "./whatif.js";
+import { buildBatchForm, buildSignalChooser, fillDiffRuns, wireSignalTools } from "./analysis.js";
+import { applyPageState, capturePageState, linkState, loadSession, saveSession, shareUrl } from "./pagestate.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -34,12 +39,25 @@ async function main() {
   $("#export-csv").addEventListener("click", exportCsv);
   $("#export-json").addEventListener("click", exportJson);
   $("#share").addEventListener("click", async () => {
-    const url = `${location.origin + location.pathname}?${shareQuery().toString()}`;
+    // the run on screen and the kept runs (their requests, re-run on open), not the panel's unrun values
+    const url = shareUrl();
+    if (!url) { say("Run something first.", "error"); return; }
     history.replaceState(null, "", url);
     try { await navigator.clipboard.writeText(url); say(`Link copied: ${url}`, "ok"); } catch { say(`Share this link: ${url}`, "ok"); }
   });
-  $("#preset").addEventListener("change", () => setPreset($("#preset").value));
-  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); resetController(); say("Parameters and gains reset to the preset's values."); });
+  $("#preset").addEventListener("change", () => { setPreset($("#preset").value); syncSliders(); });
+  $("#reset").addEventListener("click", () => { setPreset($("#preset").value); syncSliders(); resetController(); say("Parameters and gains reset to the preset's values."); });
+  $("#params").addEventListener("change", (ev) => { if (ev.target.dataset.param) sliderFollows(ev.target.dataset.param); });
+  $("#export-png").addEventListener("click", exportPng);
+  $("#session-save").addEventListener("click", saveSession);
+  $("#session-load").addEventListener("change", async (ev) => { const f = ev.target.files[0]; if (f) await loadSession(f); syncSliders(); buildSignalChooser(); ev.target.value = ""; });
+  $("#metrics").addEventListener("click", (ev) => {
+    const b = ev.target.closest("button"); if (!b) return;
+    if (b.dataset.runHide) hideKept(Number(b.dataset.runHide));
+    else if (b.dataset.runDelete) deleteKept(Number(b.dataset.runDelete));
+    else if (b.dataset.runRename) { const k = S.kept[Number(b.dataset.runRename)]; const name = prompt("Name this run", k?.name || k?.label || ""); if (name !== null) renameKept(Number(b.dataset.runRename), name); }
+    fillDiffRuns();
+  });
   $("#sc-kind").addEventListener("change", () => { scenarioChanged(); autoRun(); });
   for (const id of ["#sc-target", "#sc-current", "#sc-tend", "#sc-start"]) $(id).addEventListener("change", autoRun);
   $("#param-filter").addEventListener("input", () => {
@@ -65,14 +83,20 @@ async function main() {
   buildController();
   labelStudies();
   scenarioChanged();
+  addSliders();
+  buildSignalChooser();
+  wireSignalTools();
+  buildBatchForm();
   const q = new URLSearchParams(location.search);
+  const state = linkState(q);
   applyQuery(q);
+  syncSliders();
   document.body.dataset.ready = "1";
-  await runNow({ play: true });
+  if (state) { await applyPageState(state); syncSliders(); buildSignalChooser(); fillDiffRuns(); } else await runNow({ play: true });
   const note = versionNote(q);
   if (note) say(note, "error");
 }
 
 // for the browser tests and the console: the page's state and its clock
-Object.assign(window, { S, say, setPlaying, setTime });
+Object.assign(window, { S, say, setPlaying, setTime, whatIf, capturePageState, applyPageState });
 main();

@@ -11,6 +11,10 @@ export const S = {
   run: null, runLabel: "", runColor: COLORS[0], runCount: 0, kept: [],
   t: 0, tEnd: 1, playing: false, lastFrame: 0, lastSent: 0,
   plots: [], busy: false, live: null, liveBuf: null, demo: -1,
+  // the analysis tools: the plotted signals (null: the default), the XY plot {x, y}, the zoomed
+  // time range, the two measurement marks, the difference plot [kept index, kept index | "run"]
+  signals: null, xy: null, zoom: null, marks: [], diff: null, diffKey: null,
+  plotSig: "", dataGen: 0, onDrawn: null, whatif: { latencies: [], inflight: null, pending: null },
 };
 
 export function toDisplay(v, row) {
