@@ -157,12 +157,13 @@ export function drawPlots(liveData) {
   renderLegend(runs, liveData);
   if (sig === S.plotSig && S.plots.length === list.length) {
     // the same plots: only the data changes (a what-if run), zoom kept
-    S.plots.forEach((p, i) => {
+    S.settingData = true;
+    try { S.plots.forEach((p, i) => {
       const { data, series } = list[i].xy ? xyData(runs) : timeData(list[i], runs, t, liveData);
       series.forEach((s, j) => { if (p.u.series[j]) p.u.series[j].label = s.label; });
       p.u.setData(data, !S.zoom || p.xy);
       if (S.zoom && !p.xy) p.u.setScale("x", S.zoom);
-    });
+    }); } finally { S.settingData = false; }
     updateCursor();
     return;
   }
@@ -229,7 +230,8 @@ function renderLegend(runs, liveData) {
 function syncZoom(u) {
   if (S.syncing) return;
   const { min, max } = u.scales.x;
-  if (S.building) return;
+  // only a person's zoom counts: not the plots being built, new data, or the live session's
+  if (S.building || S.settingData || S.live) return;
   const all = S.run || S.kept.length ? fullSpan() : null;
   S.zoom = !all || (min <= all[0] + 1e-9 && max >= all[1] - 1e-9) ? null : { min, max };
   S.syncing = true;

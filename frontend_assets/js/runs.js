@@ -73,7 +73,7 @@ export async function runNow({ play = true } = {}) {
 }
 
 /** Put a run on screen: the plots, the table, the scene, the address (what is on screen). */
-export function showRun(res, body, n, { keepTime = true } = {}) {
+export function showRun(res, body, n, { keepTime = true, scene = true } = {}) {
   if (!keepTime || !S.runColor) S.runColor = nextColor();
   S.run = res; S.runBody = body; S.runN = n;
   relabel();
@@ -82,7 +82,8 @@ export function showRun(res, body, n, { keepTime = true } = {}) {
   // the address names the run on screen (not the panel's unrun values)
   history.replaceState(null, "", runUrl(body));
   S.dataGen += 1;
-  drawPlots(); renderTable(); sendRun();
+  drawPlots(); renderTable();
+  if (scene) sendRun();
 }
 
 /** "p2 settles (2 %) in 0.631 s", "p2 does not settle: limit cycle 40-90 deg", never "in no time". */

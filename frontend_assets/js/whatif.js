@@ -23,6 +23,8 @@ export function decodeF32(buf) {
   return { ...head, series };
 }
 
+const SCENE_EVERY_MS = 1000;
+
 function sliderRange(r, value) {
   const [lo, hi] = r.display_range || [value - 1, value + 1];
   if (value > 0) return [Math.max(lo, value / 4), Math.min(hi, value * 4)];
@@ -60,7 +62,7 @@ export function syncSliders() {
     const preset = toDisplay(presetValues($("#preset").value)[r.name], r);
     if (!Number.isFinite(preset)) { s.hidden = true; continue; }
     const [lo, hi] = sliderRange(r, preset);
-    s.min = String(lo); s.max = String(hi); s.step = String((hi - lo) / 400);
+    s.min = String(lo); s.max = String(hi); s.step = "any";
     const v = Number(input.value);
     s.value = String(Number.isFinite(v) ? v : preset);
   }
@@ -84,25 +86,40 @@ export function whatIf(t0 = performance.now()) {
   });
 }
 
+/** The f32 request: {ok, buf} or {ok: false, status, body | error, aborted}. */
+function request(body, signal) {
+  return fetch("/api/simulate?format=f32", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body), signal })
+    .then(async (res) => (res.ok ? { ok: true, buf: await res.arrayBuffer() } : { ok: false, status: res.status, body: await res.json().catch(() => null) }))
+    .catch((e) => ({ ok: false, status: 0, aborted: e.name === "AbortError", error: e.message }));
+}
+
 async function fetchRun(body, signal, t0) {
-  let res;
-  try {
-    res = await fetch("/api/simulate?format=f32", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body), signal });
-  } catch (e) { if (e.name !== "AbortError") say(`The server cannot be reached: ${e.message}`, "error"); return; }
-  if (!res.ok) {
-    let d = null; try { d = await res.json(); } catch { /* not JSON */ }
-    const err = Object.assign(new Error(`Bad value: ${errorText(res.status, d)}`), { status: res.status, body: d });
+  const r = await request(body, signal);
+  if (!r.ok) {
+    if (r.aborted || signal.aborted) return;
+    if (r.status === 0) { say(`The server cannot be reached: ${r.error}`, "error"); return; }
+    const err = Object.assign(new Error(`Bad value: ${errorText(r.status, r.body)}`), { status: r.status, body: r.body });
     markBad(err); say(err.message, "error"); return;
   }
-  const run = decodeF32(await res.arrayBuffer());
+  const buf = r.buf;
+  const tBody = performance.now();
+  const run = decodeF32(buf);
   if (signal.aborted || S.busy || S.live) return;
   markBad(null);
+  const tShow = performance.now();
   S.onDrawn = (t1) => {
     const w = S.whatif;
     w.latencies.push(t1 - t0);
-    w.last = { t0, t1, ms: t1 - t0 };
+    // where the time went: the request (and the wait for the page's thread), decoding, drawing
+    w.last = { ms: t1 - t0, request: tBody - t0, decode: tShow - tBody, draw: t1 - tShow, bytes: buf.byteLength };
+    w.parts = [...(w.parts || []), w.last].slice(-200);
   };
-  showRun(run, body, S.runN || S.runCount);
+  // the scene follows at most every SCENE_EVERY_MS while a slider moves (rebuilding its geometry
+  // costs the page's thread far more than the plots), and on release with the full run
+  const now = performance.now();
+  const toScene = now - (S.whatif.sceneAt || 0) > SCENE_EVERY_MS;
+  if (toScene) S.whatif.sceneAt = now;
+  showRun(run, body, S.runN || S.runCount, { scene: toScene });
 }
 
 /** For a parameter typed by hand: move its slider too. */
