@@ -112,8 +112,9 @@ def test_exports_are_what_is_on_screen(page):
         assert len(p2) == len(shown)
         assert p2 == pytest.approx(shown, rel=1e-9)
         js = json.loads(_download(page, "#export-json"))
-        assert js["runs"][-1]["params"]["d1"] == pytest.approx(page.evaluate("S.run.params.d1"))
-        assert js["runs"][-1]["params"]["d1"] != pytest.approx(0.6e-3)
+        assert js["params"]["d1"] == pytest.approx(page.evaluate("S.run.params.d1"))
+        assert js["params"]["d1"] != pytest.approx(0.6e-3)
+        assert len(js["series"]["t"]) == len(shown) and js["units"]["p2"] == "Pa"
         page.click("#share")
         assert "p.d1=0.6" not in page.url
     finally:

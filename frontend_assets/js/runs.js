@@ -1,6 +1,6 @@
 /* Runs: simulate, keep for compare (hide, rename, delete), labels that show what differs, the
  * metrics table, export of every run on screen (CSV, JSON, PNG). */
-import { $, COLORS, S, escapeHtml, seriesConv, seriesUnit, seriesValue } from "./state.js";
+import { $, COLORS, S, escapeHtml, fmt, seriesConv, seriesUnit, seriesValue, toDisplay } from "./state.js";
 import { api, markBad, say } from "./api.js";
 import { overrides, scenario } from "./panel.js";
 import { drawPlots, shownRuns } from "./plots.js";
@@ -33,6 +33,21 @@ export function describe(body) {
   return [what, ...ps, `t_end=${f.t_end}`].join(", ");
 }
 
+/** The value a request leaves at its default: the preset's parameter, the controller's gain. */
+function unchanged(key, body) {
+  const row = S.meta.parameters.find((r) => r.name === key);
+  if (row) {
+    const si = S.meta.presets[body?.preset || "paper"]?.values[key];
+    if (si == null) return "auto";
+    if (row.choices?.length) return si;
+    return `${fmt(toDisplay(si, row), 4)}${row.display_unit && row.display_unit !== "1" ? ` ${row.display_unit}` : ""}`;
+  }
+  const c = (S.meta.controller || []).find((d) => d.name === key);
+  if (c) return typeof c.default === "boolean" ? String(c.default) : `${fmt(toDisplay(c.default, c), 4)} ${c.display_unit || ""}`.trim();
+  if (key === "start") return "unpressurised";
+  return "-";
+}
+
 /** Labels that name what differs between the runs on screen (t_end included); a name wins. */
 export function relabel() {
   const items = [...S.kept, ...(S.run && S.runBody ? [{ body: S.runBody, n: S.runN, current: true }] : [])];
@@ -41,7 +56,7 @@ export function relabel() {
   const differ = [...keys].filter((k) => new Set(all.map((f) => String(f[k] ?? "-"))).size > 1);
   for (const [i, it] of items.entries()) {
     const f = all[i];
-    const auto = items.length < 2 || !differ.length ? describe(it.body || {}) : differ.map((k) => `${k}=${f[k] ?? "-"}`).join(", ");
+    const auto = items.length < 2 || !differ.length ? describe(it.body || {}) : differ.map((k) => `${k}=${f[k] ?? unchanged(k, it.body)}`).join(", ");
     const label = it.name || `#${it.n} ${auto}`;
     if (it.current) S.runLabel = label; else it.label = label;
   }
@@ -209,9 +224,12 @@ export function runsCsv() {
   return `${versionsLine()}${lines.join("\n")}\n`;
 }
 
+/** One run: the run's own JSON (as POST /api/simulate gives it) with its label and request;
+ * several: {format_version, model_version, units, runs: [...]}. */
 export function runsJson() {
   const v = S.meta.versions;
-  const runs = exportRuns().map((r) => ({ label: r.label, request: r.body, ...r.res }));
+  const runs = exportRuns().map((r) => ({ ...r.res, label: r.label, request: r.body }));
+  if (runs.length === 1) return { format_version: v.format_version, model_version: v.model_version, ...runs[0] };
   return { format_version: v.format_version, model_version: v.model_version, units: Object.fromEntries(Object.entries(S.meta.series).map(([k, x]) => [k, x.unit])), runs };
 }
 
