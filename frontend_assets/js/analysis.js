@@ -5,7 +5,7 @@
 import { $, COLORS, S, escapeHtml, fmt, seriesUnit, toDisplay } from "./state.js";
 import { api, markBad, say } from "./api.js";
 import { overrides, paramRows, scenario } from "./panel.js";
-import { DEFAULT_SIGNALS, clearMarks, drawPlots, plottable, resetZoom, seriesTitle } from "./plots.js";
+import { DEFAULT_SIGNALS, clearMarks, drawPlots, plottable, resetZoom, safeRange, seriesTitle } from "./plots.js";
 import { stopLive } from "./live.js";
 
 const opt = (v, text, sel) => `<option value="${escapeHtml(v)}"${sel ? " selected" : ""}>${escapeHtml(text)}</option>`;
@@ -71,7 +71,7 @@ function linPlot(el, title, w, ys, labels, yLabel, old) {
   const width = Math.max(300, $("#analysis-card").clientWidth - 24);
   return new uPlot({
     title, width, height: 170, legend: { show: true },
-    scales: { x: { time: false, distr: 3 }, y: { range: (_u, lo, hi) => (hi - lo < 1e-9 ? [lo - 1, hi + 1] : [lo, hi]) } },
+    scales: { x: { time: false, distr: 3 }, y: { range: (_u, lo, hi) => safeRange(lo, hi) } },
     axes: [{ label: "w (rad/s)", size: 34 }, { label: yLabel, size: 56 }],
     series: [{ label: "w (rad/s)" }, ...ys.map((_, i) => ({ label: labels[i], stroke: COLORS[i], width: 2 }))],
   }, [w, ...ys], el);
@@ -178,7 +178,7 @@ export async function runBatch() {
     const w = Math.max(300, $("#analysis-card").clientWidth - 24);
     S.jobPlot = new uPlot({
       title: `${metric} against ${name}`, width: w, height: 200, legend: { show: false },
-      scales: { x: { time: false, range: (_u, lo, hi) => (hi - lo < 1e-12 ? [lo - 1, hi + 1] : [lo, hi]) }, y: { range: (_u, lo, hi) => (hi - lo < 1e-12 ? [lo - 1, hi + 1] : [lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo)]) } },
+      scales: { x: { time: false, range: (_u, lo, hi) => safeRange(lo, hi) }, y: { range: (_u, lo, hi) => safeRange(lo, hi) } },
       axes: [{ label: `${name} (${colUnit(name)})`, size: 34 }, { label: `${metric} (${colUnit(metric)})`, size: 56 }],
       series: [{}, { stroke: COLORS[0], width: body.kind === "sweep" ? 2 : 0, points: { show: true, size: 5 } }],
     }, [pts.map((p) => p[0]), pts.map((p) => p[1])], $("#job-plot"));

@@ -55,7 +55,7 @@ export function safeRange(min, max) {
   if (min > max) [min, max] = [max, min];
   const mag = Math.max(Math.abs(min), Math.abs(max));
   if (max - min <= Math.max(mag * 1e-6, 1e-12)) {
-    const pad = mag > 0 ? mag * 0.01 : 1;
+    const pad = mag > 1e-9 ? mag * 0.01 : 1;
     return [min - pad, max + pad];
   }
   const pad = (max - min) * 0.05;

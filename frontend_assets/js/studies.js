@@ -2,7 +2,7 @@
 import { $, $$, COLORS, S, fmt, seriesConv, seriesValue, toDisplay } from "./state.js";
 import { api, markBad, say } from "./api.js";
 import { overrides, paramRows, paramsSI } from "./panel.js";
-import { displaySeries, interpOnto } from "./plots.js";
+import { displaySeries, interpOnto, safeRange } from "./plots.js";
 import { stopLive } from "./live.js";
 
 export function showStudy(title, xLabel, yLabel, x, ys, labels, caption) {
@@ -13,7 +13,9 @@ export function showStudy(title, xLabel, yLabel, x, ys, labels, caption) {
   const series = [{ label: xLabel }, ...ys.map((_, i) => ({ label: labels[i], stroke: COLORS[i % COLORS.length], width: 2 }))];
   const w = Math.max(360, $("#study-card").clientWidth - 24);
   $("#study-card").scrollIntoView({ block: "nearest" });
-  S.studyPlot = new uPlot({ width: w, height: 260, scales: { x: { time: false } }, series,
+  // a flat curve (one case, a held value) gets a padded range, never one of zero height
+  const range = (_u, lo, hi) => safeRange(lo, hi);
+  S.studyPlot = new uPlot({ width: w, height: 260, scales: { x: { time: false }, y: { range } }, series,
     axes: [{ label: xLabel }, { label: yLabel, size: 56 }], legend: { show: true } }, [x, ...ys], $("#study-plot"));
 }
 
