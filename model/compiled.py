@@ -61,6 +61,7 @@ from pydantic import BaseModel
 
 from ._jit import jit
 from .aero import RAD2DEG
+from .faults import HEALTHY
 from .flow import P_FLOOR, PR_LAMINAR
 from .hybrid import (
     EV_COEF,
@@ -285,6 +286,10 @@ I_PROF_DUR = _T.run("profile.duration", _profile("duration"))
 I_PROF_OFF = _T.run("profile.offset", _profile("offset"))
 I_PROF_AMP = _T.run("profile.amplitude", _profile("amplitude"))
 I_PROF_FREQ = _T.run("profile.frequency", _profile("frequency"))
+# the faults' plant inputs (model.faults.HEALTHY): healthy at the start, moved by a fault's rows
+I_LEAK = _T.run("leak_d", lambda ctx: float(ctx.fault.leak_d))
+I_SBIAS = _T.run("sensor_bias", lambda ctx: float(ctx.fault.sensor_bias))
+I_STUCK = _T.run("motor_stuck", lambda ctx: float(ctx.fault.motor_stuck))
 # fields the compiled path does not read, and why
 _NOT_PACKED = {
     "stroke": "the stroke comes from the run's context (ctx.stroke = ServoParams.stroke_eff)",
@@ -368,6 +373,15 @@ def area_curtain(x1, P):
 def q_out(p2, x1, P, b=-1.0):
     """Twin of :func:`model.flow.q_out` (with :func:`model.flow.area_curtain`); ``b`` as in q_in."""
     area = area_curtain(x1, P)
+    return orifice_flow(
+        area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
+    )  # fmt: skip
+
+
+@jit(inline="always")
+def q_leak(p2, P, b=-1.0):
+    """Twin of :func:`model.flow.q_leak` at the leak diameter P[I_LEAK]; ``b`` as in q_in."""
+    area = math.pi * P[I_LEAK] ** 2 / 4.0
     return orifice_flow(
         area, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
     )  # fmt: skip
@@ -548,7 +562,7 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     if not math.isnan(i_set):
         return i_set, sp, 0.0
     v, xi = x[2], x[3]
-    e = sp - theta
+    e = sp - (theta + P[I_SBIAS])  # the angle the sensor reports (sensor_bias)
     if P[I_FF] < 0.5:
         ff = 0.0
     elif P[I_HAS_TARGET] > 0.5:
@@ -569,10 +583,13 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     theta = interp(y, y_grid, th_grid)
     i_cmd, _sp, dxi = command_at(t, x, theta, P, th_grid, iff_grid, times, values)
     tau = P[I_TAUTM]
-    i_coil = ia if tau > 0 else i_cmd
+    stuck = P[I_STUCK] > 0.5
+    i_coil = ia if (tau > 0 or stuck) else i_cmd
     x1 = gap(i_coil, P)
     b = root_k(p2, P)
     net = q_in(p2, P, b) - q_out(p2, x1, P, b)
+    if P[I_LEAK] > 0.0:
+        net -= q_leak(p2, P, b)
     chamber = P[I_CHAMBER]
     if int(P[I_LAW]) == LAW_ACTUATOR_TEST:
         dp2 = profile_rate(t, P, times, values)
@@ -591,7 +608,7 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
         out[1] = 0.0
         out[2] = 0.0
     out[3] = dxi
-    out[4] = (i_cmd - ia) / tau if tau > 0 else 0.0
+    out[4] = (i_cmd - ia) / tau if (tau > 0 and not stuck) else 0.0
 
 
 @jit()
@@ -605,7 +622,7 @@ def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, o
             x[i] = X[i, k]
         theta = interp(x[1], y_grid, th_grid)
         i_cmd, sp, _ = command_at(t[k], x, theta, P, th_grid, iff_grid, times, values)
-        i_coil = x[4] if tau > 0 else i_cmd
+        i_coil = x[4] if (tau > 0 or P[I_STUCK] > 0.5) else i_cmd
         x1 = gap(i_coil, P)
         f = piston_load(theta, P)
         b = root_k(x[0], P)
@@ -694,7 +711,15 @@ def derive_into(P):
 
 # --- changes during a run (model.inputs) ----------------------------------------------------------
 CH_SLOT, CH_T0, CH_T1, CH_V0, CH_V1 = range(5)  # the columns of a schedule table
-_CHANGE_SLOTS = {**{name: i for name, (i, _) in _T.fields.items()}, "current": I_CURRENT}
+_CHANGE_SLOTS = {
+    **{name: i for name, (i, _) in _T.fields.items()},
+    "current": I_CURRENT,
+    "leak_d": I_LEAK,
+    "sensor_bias": I_SBIAS,
+    "motor_stuck": I_STUCK,
+}
+if set(HEALTHY) - set(_CHANGE_SLOTS):
+    raise RuntimeError("model.compiled._CHANGE_SLOTS must give every input of model.faults.HEALTHY a slot")
 
 
 def pack_schedule(schedule: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -909,21 +934,27 @@ def _terminal_event(S, J, x, hit_t, ev, t, h, P, th_grid, y_grid, W, ev_t, ev_ki
 
 
 @jit()
-def _time_event(S, J, x, tb, t, h, W):
+def _time_event(S, J, x, tb, t, h, W, P, PW, CH, th_grid, y_grid, iff_grid, times, values):
     """A change's onset or a ramp's end within the step: the state there, the next segment's
     changes, the step history forgotten (the right-hand side jumps or kinks there)."""
     if tb == t + h:
         _put_state(x, W[XN])
     else:
         dense((tb - t) / h, W, x)
+    Pb = params_at(tb, S[S_TSEG], P, CH, PW)
+    stuck_before = Pb[I_STUCK] > 0.5
+    i_before = command_at(tb, x, interp(x[1], y_grid, th_grid), Pb, th_grid, iff_grid, times, values)[0]
     S[S_T] = tb
     S[S_TSEG] = tb
     J[J_NBREAK] += 1
+    Pa = params_at(tb, tb, P, CH, PW)
+    if Pa[I_STUCK] > 0.5 and not stuck_before and Pa[I_TAUTM] <= 0.0:
+        x[4] = i_before  # model.system.freeze_armature: a static armature stays where it is
     restart(S, J, h)
 
 
 @jit(inline="always")
-def _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W):
+def _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W, tables):
     """What the accepted step t -> t + h ends in: an event, a change's time event, or its end;
     its output samples up to there."""
     hit_t, hit = _first_event(t, h, J, S, x, P, PW, CH, th_grid, y_grid, W)
@@ -934,7 +965,8 @@ def _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_g
         _terminal_event(S, J, x, hit_t, hit, t, h, Pe, th_grid, y_grid, W, ev_t, ev_kind, BR)
     elif tb <= t + h:
         _write_samples(J, t, h, tb, True, t_eval, X_out, W)
-        _time_event(S, J, x, tb, t, h, W)
+        iff_grid, times, values = tables
+        _time_event(S, J, x, tb, t, h, W, P, PW, CH, th_grid, y_grid, iff_grid, times, values)
     else:
         _write_samples(J, t, h, t + h, True, t_eval, X_out, W)
         S[S_T] = t + h
@@ -979,7 +1011,8 @@ def integrate_chunk(
         if outcome != STEP_OK:
             J[J_STATUS] = ST_FAILED if outcome == STEP_TOO_SMALL else ST_MAXSTEPS
             return
-        _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W)
+        tables = (iff_grid, times, values)
+        _after_step(S, J, x, t, h, t_eval, X_out, ev_t, ev_kind, P, PW, CH, BR, th_grid, y_grid, W, tables)
 
 
 # --- the Python side: packing and the chunked driver ---------------------------------------------

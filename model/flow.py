@@ -140,11 +140,18 @@ def vent_flow(area: Real, p2: Real, p: ServoParams) -> Real:
     return orifice_flow(area, p.C1, p2, p.T2, p.p0, p.T2, p.k, p.R)
 
 
-def static_pressure(x1: Real, p: ServoParams, *, iterations: int = 80) -> Real:
+def q_leak(p2: Real, d_leak: float, p: ServoParams) -> Real:
+    """The ``chamber_leak`` fault's flow (kg/s): an orifice of diameter ``d_leak`` from the
+    chamber to ambient p0, Eq. 2's law with C1 (:func:`vent_flow` of ``pi d_leak^2 / 4``)."""
+    return vent_flow(np.pi * d_leak**2 / 4.0, p2, p)
+
+
+def static_pressure(x1: Real, p: ServoParams, *, iterations: int = 80, d_leak: float = 0.0) -> Real:
     """Static chamber pressure p2 (Pa abs) at gap x1, the root of Q1(p2) = Q2(p2, x1).
 
     Q1 falls and Q2 rises with p2, so the root in [p0, p1] is unique; vectorised bisection finds
-    it to machine precision (the paper used Newton-Raphson; bisection cannot diverge).
+    it to machine precision (the paper used Newton-Raphson; bisection cannot diverge). With a
+    ``chamber_leak`` of diameter ``d_leak`` the balance is Q1 = Q2 + Q_leak (:func:`q_leak`).
     """
     x1 = np.asarray(x1, dtype=float)
     lo = np.full(x1.shape, float(p.p0))
@@ -152,6 +159,8 @@ def static_pressure(x1: Real, p: ServoParams, *, iterations: int = 80) -> Real:
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         excess = q_in(mid, p) - q_out(mid, x1, p)
+        if d_leak > 0.0:
+            excess = excess - q_leak(mid, d_leak, p)
         lo = np.where(excess > 0, mid, lo)
         hi = np.where(excess > 0, hi, mid)
     out = 0.5 * (lo + hi)

@@ -35,6 +35,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .faults import HEALTHY, fault_changes
 from .params import ServoParams, check_physical, field_meta
 from .units import UnitError, to_si
 
@@ -162,6 +163,8 @@ class Schedule:
 
 
 def _base(name: str, p: ServoParams, sc: Any) -> float:
+    if name in HEALTHY:
+        return HEALTHY[name]
     if name in SCENARIO_INPUTS:
         v = getattr(sc, name)
         return math.nan if v is None else float(v)
@@ -171,14 +174,23 @@ def _base(name: str, p: ServoParams, sc: Any) -> float:
 
 
 def schedule(p: ServoParams, sc: Any) -> Schedule:
-    """The :class:`Schedule` of a scenario's changes over the base parameters ``p``."""
-    if not sc.changes:
+    """The :class:`Schedule` of a scenario's changes and faults (:mod:`model.faults`) over the
+    base parameters ``p``: the changes first, then the faults' rows, in onset order. A fault's
+    size is read against the base (healthy) parameters; a drift ramps from the value in effect
+    at its onset at its rate."""
+    faults = getattr(sc, "faults", None) or []
+    if not sc.changes and not faults:
         return Schedule()
+    items: list[tuple[str, float, float, float | None, float | None]] = [
+        (c.param, c.at, c.end, c.to, None) for c in sc.changes
+    ]
+    items += fault_changes(faults, p)
     now: dict[str, float] = {}
     rows = []
-    for c in sorted(sc.changes, key=lambda c: c.at):
-        v0 = now.get(c.param, _base(c.param, p, sc))
-        rows.append(Row(c.param, c.at, c.end, v0, c.to))
-        now[c.param] = c.to
+    for name, at, end, to, rate in sorted(items, key=lambda r: r[1]):
+        v0 = now.get(name, _base(name, p, sc))
+        v1 = v0 + rate * (end - at) if rate is not None else float(to)  # type: ignore[arg-type]
+        rows.append(Row(name, at, end, v0, v1))
+        now[name] = v1
     breaks = sorted({r.t0 for r in rows} | {r.t1 for r in rows})
     return Schedule(tuple(rows), tuple(breaks))

@@ -21,6 +21,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from .faults import FAULT_KINDS, Fault, check_faults
 from .inputs import Change, check_changes
 from .kinds import Law, ProfileOf, ProfileShape, ScenarioKind, law_for, required_fields
 from .params import DEG, ServoParams, _Physical, _q, _range_text, field_meta
@@ -215,6 +216,12 @@ class Scenario(_Physical):
         description="Parameters (or the current) that step or ramp during the run: "
         "[{param, at, until?, to}], see model.inputs. None by default.",
     )
+    faults: list[Fault] = Field(
+        default_factory=list,
+        description="Faults during the run, each 'kind=size@T' (a step at T s), 'kind=size@T1~T2' (a "
+        "ramp) or {kind, size, at, until?}; kinds: " + ", ".join(FAULT_KINDS) + " (see model.faults). "
+        "The controller and its feed-forward do not know about them. None by default.",
+    )
 
     @model_validator(mode="after")
     def _check_kind(self) -> Scenario:
@@ -224,6 +231,7 @@ class Scenario(_Physical):
                 what = f"allowed range {_range_text(meta)}" if meta else "an object"
                 raise ValueError(f"{self.kind} needs '{name}' ({what})")
         check_changes(self.changes)
+        check_faults(self.faults)
         if self.profile is not None and "profile" in required_fields(self.kind):
             law_for(self.kind, self.profile.of)  # the kind takes a profile of this quantity
         return self

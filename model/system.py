@@ -50,7 +50,8 @@ from scipy.optimize import brentq
 from . import compiled, kinds
 from .actuator import acceleration, drive_force, holding_pressure, static_friction, static_opening
 from .aero import piston_load
-from .flow import gap_for_pressure, q_in, q_out, static_pressure
+from .faults import HEALTHY, HEALTHY_INPUTS, FaultInputs, check_targets
+from .flow import gap_for_pressure, q_in, q_leak, q_out, static_pressure
 from .hybrid import (
     EVENT_TOL,
     EVENTS,
@@ -95,6 +96,7 @@ class Context:
     iff_grid: np.ndarray
     f_static: float
     i_ff_target: float
+    fault: FaultInputs = HEALTHY_INPUTS  # the faults' plant inputs in effect (model.faults)
 
     def theta(self, y: Any) -> Any:
         """Plate opening for stroke y (interpolated linkage inverse, exact at the table points)."""
@@ -136,11 +138,13 @@ def context_at(ctx: Context, t: float, t_seg: float | None = None) -> Context:
     key = tuple(sorted(values.items()))
     out = ctx.variants.get(key)
     if out is None:
-        params = {k: v for k, v in values.items() if k not in SCENARIO_INPUTS}
+        params = {k: v for k, v in values.items() if k not in SCENARIO_INPUTS and k not in HEALTHY}
         inputs = {k: v for k, v in values.items() if k in SCENARIO_INPUTS}
+        plant = {k: v for k, v in values.items() if k in HEALTHY}
         p = ctx.p.model_copy(update=params) if params else ctx.p
         sc = ctx.sc.model_copy(update=inputs) if inputs else ctx.sc
-        out = ctx.variants[key] = replace(ctx, p=p, sc=sc, f_static=float(static_friction(p)))
+        fault = replace(ctx.fault, **plant) if plant else ctx.fault
+        out = ctx.variants[key] = replace(ctx, p=p, sc=sc, f_static=float(static_friction(p)), fault=fault)
     return out
 
 
@@ -246,6 +250,11 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
                 f"p2 = {(p_hold - p.p0) / 1e3:.1f} kPa gauge, and the valve gives "
                 f"{(p_lo - p.p0) / 1e3:.1f} .. {(p_hi - p.p0) / 1e3:.1f} kPa gauge"
             )
+    for f in sc.faults:
+        try:
+            check_targets(f, p)
+        except ValueError as exc:
+            raise ModelError(str(exc)) from None
     return Context(p, sc, stroke, theta_grid, y_grid, iff, f_static, i_target)
 
 
@@ -297,7 +306,7 @@ def _pid(sp: Any, x: Any, ctx: Context) -> tuple[Any, Any]:
     p, c = ctx.p, ctx.sc.controller
     y, v, xi = x[1], x[2], x[3]
     theta = ctx.theta(y)
-    e = sp - theta
+    e = sp - (theta + ctx.fault.sensor_bias)  # the angle the sensor reports (sensor_bias)
     ff = ctx.feedforward(sp) if c.feedforward else 0.0
     u = ff + c.kp * e + c.ki * xi - c.kd * v / dy_dtheta(theta, p)
     i = np.clip(u, 0.0, p.i_max)
@@ -338,9 +347,12 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
     p = ctx.p
     p2, y, v, _xi, ia = x
     i_cmd, _sp, dxi = command(t, x, ctx)
-    i_coil = ia if p.tau_tm > 0 else i_cmd
+    stuck = ctx.fault.motor_stuck > 0.5
+    i_coil = ia if (p.tau_tm > 0 or stuck) else i_cmd
     x1 = gap(i_coil, p)
     net = q_in(p2, p) - q_out(p2, x1, p)
+    if ctx.fault.leak_d > 0.0:
+        net = net - q_leak(p2, ctx.fault.leak_d, p)
     dp2: Any
     if ctx.sc.law.imposes_p2:
         assert ctx.sc.profile is not None
@@ -356,7 +368,7 @@ def rhs(t: float, x: np.ndarray, ctx: Context, mode: int) -> np.ndarray:
         dy, dv = v, acceleration(p2, y, v, ctx.theta(y), p, ctx.sc.target)
     else:
         dy, dv = 0.0, 0.0
-    di = armature_rate(ia, i_cmd, p)
+    di = 0.0 if stuck else armature_rate(ia, i_cmd, p)
     return np.array([dp2, dy, dv, dxi, di], dtype=float)
 
 
@@ -471,6 +483,14 @@ def _crossed(g0: float, g1: float, direction: int) -> bool:
 
 def _atol(ctx: Context) -> np.ndarray:
     return np.array([ctx.sc.solver.atol[s] for s in STATES])
+
+
+def freeze_armature(x: np.ndarray, t: float, before: Context, after: Context) -> None:
+    """A ``motor_stuck`` fault's onset (in place): the armature stays where it is. With the
+    armature lag it is the state x[4] already; with the static motor (Eq. 1 follows the command)
+    x[4] takes the current that positions it at the onset, and holds it from there."""
+    if after.fault.motor_stuck > 0.5 and before.fault.motor_stuck <= 0.5 and after.p.tau_tm <= 0:
+        x[4] = float(np.asarray(command(t, x, before)[0]))
 
 
 class ScipyRun:
@@ -606,8 +626,10 @@ class ScipyRun:
     def _time_event(self, tb: float, dense: Any, exact: tuple[float, np.ndarray]) -> None:
         """A change's onset or a ramp's end: the state there, and the changes of the new segment."""
         self.x = exact[1] if tb == exact[0] else np.asarray(dense(tb), dtype=float).copy()
+        before = self._ctx(tb)
         self.t = self._t_seg = tb
         self._breaks.pop(0)
+        freeze_armature(self.x, tb, before, self._ctx(tb))
 
     def _step(self, solver: Any) -> None:
         solver.step()
@@ -835,7 +857,8 @@ def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]
     p2, y, v = X[0], X[1], X[2]
     theta = ctx.theta(y)
     i_cmd, sp, _ = command(t, X, ctx)
-    i_coil = X[4] if p.tau_tm > 0 else np.asarray(i_cmd, dtype=float)
+    stuck = ctx.fault.motor_stuck > 0.5
+    i_coil = X[4] if (p.tau_tm > 0 or stuck) else np.asarray(i_cmd, dtype=float)
     x1 = gap(i_coil, p)
     f = np.asarray(piston_load(theta, p, ctx.sc.target))  # the load in force (load_model)
     return {
