@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import Any, ClassVar, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -152,6 +152,7 @@ class Fault(BaseModel):
     """One fault of a scenario: its kind, its size (see the module's table) and its onset."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
+    COMPACT_TEXT: ClassVar[bool] = True  # also written as one string, 'kind=size@T' (parse_compact)
 
     kind: FaultKind = Field(
         description="What goes wrong: " + "; ".join(f"{k}: {d}" for k, d in FAULT_DESCRIPTIONS.items())

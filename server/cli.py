@@ -51,6 +51,8 @@ def _scenario(args: argparse.Namespace) -> Any:
         d["solver"] = {"method": args.method}
     if args.profile:
         d["profile"] = json.loads(args.profile)
+    if getattr(args, "fault", None):
+        d["faults"] = list(args.fault)  # 'kind=size@T' strings, read by model.faults
     return Scenario(**d)
 
 
@@ -237,6 +239,13 @@ def _scenario_args(sp: argparse.ArgumentParser) -> None:
         "--method",
         choices=get_args(SolverMethod),
         help="integrator (default Rodas4, the compiled path; the others are scipy's)",
+    )
+    sp.add_argument(
+        "--fault",
+        action="append",
+        metavar="KIND=SIZE@T",
+        help="a fault during the run, repeatable: --fault chamber_leak=0.3mm@1s, "
+        "--fault supply_drop=-30kPa@1~2 (a ramp), --fault motor_stuck@2",
     )
     sp.add_argument(
         "--profile",

@@ -17,7 +17,11 @@ Client messages (JSON objects with a ``type``)::
     {"type": "mode", "value": "closed_loop"}    or "open_loop" (holds the present current)
     {"type": "params", "values": {"d1": "0.75 mm"}}   parameter overrides (keeps the state)
     {"type": "speed", "value": 0.5}             real-time factor (0 < speed <= 100)
-    {"type": "pause"} / {"type": "resume"} / {"type": "reset"}
+    {"type": "fault", "fault": "chamber_leak=0.3mm"}  inject a fault now (model.faults); its
+                                                '@T' / '@T1~T2' count from the present; or
+                                                {"type": "fault", "kind", "size", "at"?, "until"?}
+    {"type": "fault", "clear": true}            repair: every fault is gone from now on
+    {"type": "pause"} / {"type": "resume"} / {"type": "reset"}   (reset also clears the faults)
 
 Server messages: ``{"type": "state", "t", "p2", "y", "v", "theta", "current", "setpoint",
 "mode", "paused", "speed"}`` (SI) at the steady rate, ``{"type": "ack", "of": <type>}`` after a
@@ -41,13 +45,16 @@ from fastapi import WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 
 from model import ModelError, Scenario, ServoParams
+from model.faults import Fault, parse_compact
 from model.params import range_text
 from model.scenario import COMPILED_METHOD
 from model.system import (
     Context,
     advance,
     command,
+    context_at,
     feedforward_current,
+    freeze_armature,
     initial_mode,
     initial_state,
     make_context,
@@ -87,14 +94,15 @@ class LiveSession:
         self.current = 0.0
         self.speed = speed
         self.paused = False
+        self.faults: list[Fault] = []  # injected while live, onsets in session time
         self.ctx = make_context(self.params, self._scenario())
         self.reset()
 
     # --- inputs ---
     def _scenario(self) -> Scenario:
         if self.mode == "closed_loop":
-            return Scenario(kind="angle_step", target=self.setpoint, t_end=3600.0)
-        return Scenario(kind="current_step", current=self.current, t_end=3600.0)
+            return Scenario(kind="angle_step", target=self.setpoint, t_end=3600.0, faults=self.faults)
+        return Scenario(kind="current_step", current=self.current, t_end=3600.0, faults=self.faults)
 
     def _retarget(self) -> None:
         """A new setpoint, current or mode: the context's tables stay, its scenario changes."""
@@ -103,6 +111,9 @@ class LiveSession:
 
     def reset(self) -> None:
         self.h = None
+        if self.faults:
+            self.faults = []
+            self.ctx = replace(self.ctx, sc=self._scenario())
         self.t = 0.0
         self.x = initial_state(self.ctx)
         self.seg = initial_mode(self.x, self.ctx)
@@ -184,6 +195,37 @@ class LiveSession:
     def _on_reset(self, msg: dict[str, Any]) -> None:
         self.reset()
 
+    def _on_fault(self, msg: dict[str, Any]) -> None:
+        if msg.get("clear") is True:
+            self.faults = []
+            self._retarget()
+            return
+        raw = msg.get("fault", {k: msg[k] for k in ("kind", "size", "at", "until") if k in msg})
+        try:
+            fields = parse_compact(raw) if isinstance(raw, str) else raw
+            if not isinstance(fields, dict) or "kind" not in fields:
+                raise ValueError(
+                    "a fault message needs 'fault' ('kind=size@T') or 'kind' and 'size', or 'clear': true"
+                )
+            fault = Fault.model_validate(fields)
+            # the onset counts from the present (session time)
+            now = fault.model_copy(
+                update={
+                    "at": self.t + fault.at,
+                    "until": None if fault.until is None else self.t + fault.until,
+                }
+            )
+            faults = [f for f in self.faults if f.end < now.at or f.kind != now.kind] + [now]
+            sc = self._scenario().model_copy(update={"faults": faults})
+            Scenario.model_validate(sc.model_dump())  # overlaps, ranges
+            ctx = make_context(self.params, sc)
+        except ValidationError as exc:
+            raise LiveError(items_of(exc, ["message", "fault"], Fault)) from None
+        except (ModelError, ValueError) as exc:
+            raise _err(["message", "fault"], str(exc), raw, "model_error") from None
+        freeze_armature(self.x, self.t, context_at(self.ctx, self.t), context_at(ctx, self.t))
+        self.faults, self.ctx, self.h = faults, ctx, None
+
     # the message types in the order the error names them
     _HANDLERS: ClassVar[dict[str, Callable[[LiveSession, dict[str, Any]], None]]] = {
         "setpoint": _on_setpoint,
@@ -194,6 +236,7 @@ class LiveSession:
         "pause": _on_pause,
         "resume": _on_resume,
         "reset": _on_reset,
+        "fault": _on_fault,
     }
 
     def _scenario_for(self, p: ServoParams) -> Scenario:

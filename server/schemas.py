@@ -50,6 +50,8 @@ def _input_type(ann: Any) -> Any:
     if ann is float:
         return Number
     if isinstance(ann, type) and issubclass(ann, BaseModel):
+        if getattr(ann, "COMPACT_TEXT", False):  # also written as one string (a fault: 'kind=size@T')
+            return Union[input_model(ann), Annotated[str, Field(max_length=200)]]  # noqa: UP007
         return input_model(ann)
     if origin in (Union, types.UnionType):
         return Union[tuple(_input_type(a) for a in typing.get_args(ann))]  # noqa: UP007

@@ -145,7 +145,8 @@ def test_the_compact_form():
         "until": "2",
     }
     f = Fault.model_validate("chamber_leak=0.3mm@1s")
-    assert (f.kind, f.at, f.until, f.effect()) == ("chamber_leak", 1.0, None, ("diameter", pytest.approx(3e-4)))
+    assert (f.kind, f.at, f.until) == ("chamber_leak", 1.0, None)
+    assert f.effect() == ("diameter", pytest.approx(3e-4))
 
 
 @pytest.mark.parametrize(
