@@ -23,6 +23,9 @@ class Settings(BaseSettings):
     )
     viser: bool = Field(True, description="Start the 3D scene (viser) with the app.")
     data_dir: Path = Field(Path("data"), description="Folder of the job database.")
+    lessons_dir: Path | None = Field(
+        None, description="A folder of lesson files (*.yaml, *.json) offered beside the shipped ones."
+    )
     job_db: Path | None = Field(None, description="SQLite path; data_dir/jobs.sqlite3 when unset.")
     dask_scheduler: str | None = Field(
         None, description="tcp://host:port of a Dask scheduler; local process pool when unset."

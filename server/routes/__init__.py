@@ -1,6 +1,6 @@
 """One router per resource."""
 
-from . import health, jobs, linearize, live, params, simulate, static
+from . import health, jobs, lessons, linearize, live, params, simulate, static
 
 ROUTERS = [
     health.router,
@@ -10,4 +10,5 @@ ROUTERS = [
     linearize.router,
     jobs.router,
     live.router,
+    lessons.router,
 ]
