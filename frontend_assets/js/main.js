@@ -18,6 +18,7 @@ import { connectScene } from "./scene.js";
 import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
 import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
+import { setupLessons } from "./lessons.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -63,6 +64,7 @@ async function main() {
   } catch (e) { say(`Cannot load the parameters: ${e.message}`, "error"); return; }
   buildPanel();
   buildController();
+  await setupLessons();
   labelStudies();
   scenarioChanged();
   const q = new URLSearchParams(location.search);

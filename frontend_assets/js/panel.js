@@ -168,6 +168,7 @@ export function scenario() {
   else sc.target = `${$("#sc-target").value.trim()} deg`;
   const c = kind === "angle_step" ? controller() : {};
   if (Object.keys(c).length) sc.controller = c;
+  if (S.faults?.length) sc.faults = S.faults; // the faults box (lessons.js)
   return sc;
 }
 

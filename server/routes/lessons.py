@@ -6,6 +6,8 @@ from typing import Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
 
+from model.faults import FAULT_DESCRIPTIONS
+
 from ..deps import require_token
 from ..lessons import LessonError, Library, as_json, parse_text, validate
 from ..schemas import ErrorOut
@@ -28,8 +30,9 @@ def _fail(exc: LessonError) -> RequestError:
 @router.get("/api/lessons", summary="The lessons: shipped, from the lessons folder, uploaded")
 def lessons_route(request: Request) -> dict[str, Any]:
     """Each lesson's id, title, description, number of steps and source (``shipped``,
-    ``folder`` or ``uploaded``)."""
-    return {"lessons": library(request).listing()}
+    ``folder`` or ``uploaded``); and the fault kinds a step (or the page) may set, with what each
+    changes (:data:`model.faults.FAULT_DESCRIPTIONS`)."""
+    return {"lessons": library(request).listing(), "faults": dict(FAULT_DESCRIPTIONS)}
 
 
 @router.get("/api/lessons/{lesson_id}", responses={404: {"model": ErrorOut}}, summary="One lesson")

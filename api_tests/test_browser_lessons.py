@@ -1,0 +1,105 @@
+"""Lessons on the page, in headless Chromium: pick a lesson, its faults and question, an upload.
+
+One uvicorn process without the 3D scene (the lessons do not need it, and software WebGL is the
+slow part of a headless page), one page; every wait is for a state of the page.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, _free_port, _unavailable
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory: pytest.TempPathFactory):
+    if not CHROMIUM.exists():
+        _unavailable(f"{CHROMIUM} is missing (apt-get install -y chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _unavailable("the playwright package is not installed (pip install playwright)")
+    port = _free_port()
+    data = tmp_path_factory.mktemp("data")
+    env = {**os.environ, "APU_SERVO_DATA_DIR": str(data), "APU_SERVO_VISER": "false", "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory", "--host", "127.0.0.1"]
+    proc = subprocess.Popen([*cmd, "--port", str(port), "--log-level", "warning"], cwd=ROOT, env=env)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(300):
+            try:
+                with urllib.request.urlopen(url + "/api/health", timeout=2):
+                    break
+            except OSError:
+                if proc.poll() is not None:
+                    pytest.fail("the server did not start")
+                time.sleep(0.2)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
+            pg = browser.new_page(viewport={"width": 1600, "height": 950})
+            errors: list[str] = []
+            pg.on("pageerror", lambda e: errors.append(str(e)))
+            pg.errors = errors  # type: ignore[attr-defined]
+            pg.set_default_timeout(60_000)
+            pg.goto(url + "/")
+            yield pg
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+BAD = "id: broken\ntitle: Broken\nsteps:\n  - {title: One, caption: x, params: {d1: -1 mm}}\n"
+GOOD = (
+    "id: mine\ntitle: My lesson\nsteps:\n"
+    "  - title: A leak\n    caption: A leak opens at 1 s.\n"
+    "    scenario: {kind: current_step, current: 12 mA, t_end: 2}\n"
+    "    faults: ['chamber_leak=0.3mm@1']\n"
+)
+
+
+def test_a_lesson_sets_its_faults_and_asks(page):
+    page.wait_for_selector("body[data-ready='1']")
+    page.click("#demo-start")
+    page.wait_for_selector("#demo[data-done='1']")
+    options = page.locator("#lesson-pick option").all_inner_texts()
+    assert any("Troubleshooting" in o for o in options), options
+    page.select_option("#lesson-pick", "troubleshooting")
+    page.wait_for_function("document.querySelector('#demo-step').textContent === 'step 1 / 9'")
+    page.wait_for_selector("#demo[data-done='1']")
+    page.click("#demo-next")
+    page.wait_for_selector("#demo[data-done='2']")
+    assert "orifice_clog=0.6@1~1.5" in page.locator("#faults-text").input_value()
+    assert page.evaluate("S.faults") == ["orifice_clog=0.6@1~1.5"]
+    assert page.locator("#metrics tbody tr").count() == 2  # the healthy run kept beside it
+    assert "current" in page.locator("#lesson-look").inner_text()
+    page.click("#lesson-question button[data-choice='0']")
+    answer = page.locator("#lesson-question .lesson-answer")
+    assert answer.inner_text().startswith("Right.")
+    assert not page.errors, page.errors  # type: ignore[attr-defined]
+
+
+def test_an_uploaded_lesson_is_checked_then_played(page, tmp_path: Path):
+    bad = tmp_path / "broken.yaml"
+    bad.write_text(BAD)
+    page.set_input_files("#lesson-file", str(bad))
+    msg = page.locator("#message.error")
+    msg.wait_for()
+    assert "steps[0].params" in msg.inner_text() and "d1" in msg.inner_text()
+    good = tmp_path / "mine.yaml"
+    good.write_text(GOOD)
+    page.set_input_files("#lesson-file", str(good))
+    page.wait_for_function("S.lessonId === 'mine'")
+    page.wait_for_selector("#demo[data-done='1']")
+    assert page.locator("#demo-title").inner_text() == "A leak"
+    assert page.evaluate("S.faults") == ["chamber_leak=0.3mm@1"]
+    assert not page.errors, page.errors  # type: ignore[attr-defined]
