@@ -181,3 +181,15 @@ def test_overlapping_faults_of_one_kind_are_refused():
 def test_a_fault_past_the_parameter_range_is_a_model_error_naming_it():
     with pytest.raises(ModelError, match=r"supply_drop: p1 would be .* outside"):
         make_context(P, Scenario(faults=["supply_drop=-100kPa@1"]))
+
+
+def test_a_job_case_carries_the_scenario_s_faults():
+    from model.batch import run_batch
+
+    sc = Scenario(kind="current_step", current="12 mA", t_end=3.0, faults=["chamber_leak=0.3mm@1"])
+    data = sc.model_dump()  # as a job stores it (JSON) and a worker reads it
+    healthy, leaky = (
+        run_batch(({}, [{"d1": 1e-3}], s, (), False))[0] for s in ({**data, "faults": []}, data)
+    )
+    assert healthy["ok"] and leaky["ok"]
+    assert leaky["p2.final_value"] < healthy["p2.final_value"] - 1e3
