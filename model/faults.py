@@ -40,7 +40,7 @@ from typing import Any, ClassVar, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from .params import ServoParams, field_meta, range_text
+from .params import DEG, ServoParams, field_meta, range_text
 from .units import UnitError, to_si
 
 FaultKind = Literal[
@@ -71,6 +71,8 @@ HEALTHY: dict[str, float] = {"leak_d": 0.0, "sensor_bias": 0.0, "motor_stuck": 0
 HORIZON = 3600.0  # s, where a drift of the sensor with a step onset ends (the longest run)
 LEAK_MAX: float = field_meta(ServoParams, "d1")["maximum"]  # m, the largest leak (or clog) diameter
 FACTOR_MAX = 100.0  # the largest friction factor
+BIAS_MAX = 30.0 * DEG  # rad, the largest sensor bias
+DRIFT_MAX = 5.0 * DEG  # rad/s, the largest sensor drift
 _FRACTION_MIN_NOZZLE = 1e-3  # the nozzle cannot close entirely: its bore is a vent of the law
 
 
@@ -141,10 +143,9 @@ def _si(kind: str, what: str, v: Any, unit: str) -> float:
 def _in(kind: str, what: str, v: float, lo: float, hi: float, unit: str, display: str | None = None) -> float:
     if not lo <= v <= hi:
         shown = range_text(v, v, unit, display).split(" .. ")[0]
-        raise ValueError(
-            f"{kind}: {what} = {shown} {display or unit} is outside the allowed range "
-            f"{range_text(lo, hi, unit, display)}"
-        )
+        shown = shown if unit == "1" else f"{shown} {display or unit}"
+        rng = range_text(lo, hi, unit, display).removesuffix(" 1")
+        raise ValueError(f"{kind}: {what} = {shown} is outside the allowed range {rng}")
     return v
 
 
@@ -235,7 +236,7 @@ def _sensor(s: Any) -> tuple[str, float]:
         if "outside" in str(exc):
             raise
     rate = _si("sensor_bias", "size (a bias in deg, or a drift in deg/s)", s, "rad/s")
-    return "drift", _in("sensor_bias", "drift", rate, -0.1, 0.1, "rad/s", "deg/s")
+    return "drift", _in("sensor_bias", "drift", rate, -DRIFT_MAX, DRIFT_MAX, "rad/s", "deg/s")
 
 
 # --- a fault as rows of the schedule ------------------------------------------------------------
