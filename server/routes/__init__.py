@@ -1,6 +1,6 @@
 """One router per resource."""
 
-from . import health, jobs, lessons, linearize, live, params, simulate, static
+from . import health, jobs, lessons, linearize, live, params, presenter, simulate, static
 
 ROUTERS = [
     health.router,
@@ -11,4 +11,5 @@ ROUTERS = [
     jobs.router,
     live.router,
     lessons.router,
+    presenter.router,
 ]
