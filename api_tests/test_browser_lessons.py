@@ -103,3 +103,34 @@ def test_an_uploaded_lesson_is_checked_then_played(page, tmp_path: Path):
     assert page.locator("#demo-title").inner_text() == "A leak"
     assert page.evaluate("S.faults") == ["chamber_leak=0.3mm@1"]
     assert not page.errors, page.errors  # type: ignore[attr-defined]
+
+
+def test_a_follower_sees_the_presenter_s_lesson_and_answers(page):
+    """Two browser contexts: the trainer presents, a trainee follows read-only and answers."""
+    page.click("#demo-start")
+    page.wait_for_selector("#demo[data-done='1']")
+    page.click("#presenter-start")
+    page.wait_for_selector("#presenter-status[data-code]")
+    code = page.get_attribute("#presenter-status", "data-code")
+    follower = page.context.browser.new_context(viewport={"width": 1600, "height": 950}).new_page()
+    errors: list[str] = []
+    follower.on("pageerror", lambda e: errors.append(str(e)))
+    follower.set_default_timeout(60_000)
+    follower.goto(page.url.split("?")[0] + f"?join={code}")
+    follower.wait_for_selector("body[data-ready='1']")
+    follower.wait_for_function("S.lessonId === 'mine' && S.demo === 0")  # the presenter's lesson
+    assert follower.evaluate("document.querySelector('#panel').inert")  # read-only
+    page.select_option("#lesson-pick", "guided_demo")
+    page.wait_for_function("document.querySelector('#demo-step').textContent === 'step 1 / 4'")
+    page.click("#demo-next")
+    page.wait_for_selector("#demo[data-done='2']")
+    follower.wait_for_function("S.lessonId === 'guided_demo' && S.demo === 1")
+    follower.wait_for_selector("#demo[data-done='2']")
+    page.wait_for_selector("#presenter-tally:not([hidden])")
+    follower.click("#lesson-question button[data-choice='2']")
+    page.wait_for_function("document.querySelector('#presenter-tally').dataset.counts === '0,0,1'")
+    follower.click("#presenter-follow")  # detach: explore a copy
+    assert not follower.evaluate("document.querySelector('#panel').inert")
+    follower.context.close()
+    assert not errors, errors
+    assert not page.errors, page.errors  # type: ignore[attr-defined]

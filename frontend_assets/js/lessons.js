@@ -116,6 +116,7 @@ export async function lessonGo(id, i) {
   else if (st.keep && S.run) keepRun();
   setStepParams(st);
   ask(st.question);
+  document.dispatchEvent(new CustomEvent("lesson-step", { detail: { id, step: i, question: st.question } }));
   if (st.run === "play" || st.run === "run") await runNow({ play: st.run === "play" });
   else if (st.run === "study") await runStudy(st.study);
   lookAt(st.highlight);

@@ -19,6 +19,7 @@ import { liveSliderSetup, liveValue, startLive, stopLive } from "./live.js";
 import { labelStudies, runStudy } from "./studies.js";
 import { demoGo } from "./demo.js";
 import { setupLessons } from "./lessons.js";
+import { setupPresenter } from "./presenter.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -69,6 +70,7 @@ async function main() {
   scenarioChanged();
   const q = new URLSearchParams(location.search);
   applyQuery(q);
+  await setupPresenter();
   document.body.dataset.ready = "1";
   await runNow({ play: true });
   const note = versionNote(q);
