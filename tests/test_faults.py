@@ -193,3 +193,13 @@ def test_a_job_case_carries_the_scenario_s_faults():
     )
     assert healthy["ok"] and leaky["ok"]
     assert leaky["p2.final_value"] < healthy["p2.final_value"] - 1e3
+
+
+def test_the_leak_s_compiled_twin_matches_the_reference():
+    from model import compiled as C
+    from model.flow import q_leak
+
+    P = C.pack_params(ServoParams())
+    P[C.I_LEAK] = 0.3e-3
+    for p2 in (101.325e3, 101.5e3, 150e3, 188e3):
+        assert C.q_leak(p2, P) == pytest.approx(float(q_leak(p2, 0.3e-3, ServoParams())), rel=1e-12)

@@ -41,6 +41,15 @@ export function readFaults() {
   return S.faults;
 }
 
+/** While live, the box's new lines are injected now; an emptied box repairs (server/live.py). */
+function injectLive() {
+  if (S.liveFaultsOf !== S.live) { S.liveFaults = []; S.liveFaultsOf = S.live; } // a new session
+  const sent = S.liveFaults;
+  if (!S.faults.length && sent.length) S.live.send(JSON.stringify({ type: "fault", clear: true }));
+  for (const f of S.faults) if (!sent.includes(f)) S.live.send(JSON.stringify({ type: "fault", fault: f }));
+  S.liveFaults = [...S.faults];
+}
+
 function showFaults(list) {
   S.faults = list.map(faultText);
   if ($("#faults-text")) $("#faults-text").value = S.faults.join("\n");
@@ -173,7 +182,7 @@ export async function setupLessons() {
   fs.append(el("legend", {}, "Faults"));
   const hint = el("p", { id: "faults-hint", class: "hint" }, "One a line, kind=size@T (a step) or @T1~T2 (a ramp): chamber_leak=0.3mm@1");
   const ta = el("textarea", { id: "faults-text", rows: "2", cols: "28", spellcheck: "false", placeholder: "supply_drop=-30kPa@1~2" });
-  ta.addEventListener("change", () => { readFaults(); autoRun(); });
+  ta.addEventListener("change", () => { readFaults(); if (S.live?.readyState === 1) injectLive(); else autoRun(); });
   fs.append(hint, ta);
   const anchor = $("#controller");
   if (anchor) anchor.parentNode.insertBefore(fs, anchor); else $("#tab-params").appendChild(fs);
