@@ -1,11 +1,14 @@
 """Inputs that change during a run: parameter steps and ramps, and inputs set between calls.
 
-One mechanism serves both:
+One mechanism serves all three:
 
 * a scenario's ``changes``, each ``{"param", "at", "until"?, "to"}``: from ``at`` the parameter is
   ``to`` (a step), or, with ``until``, it moves linearly from the value it had at ``at`` to ``to``
   at ``until`` and stays there (a ramp). ``d1`` to 60 % of its 1 mm from t = 1 s is
   ``{"param": "d1", "at": 1, "to": "0.6 mm"}``;
+* a scenario's ``faults`` (:mod:`model.faults`): each becomes rows of the same schedule, over
+  the parameters above or over the faults' own plant inputs (:data:`model.faults.HEALTHY`: a
+  leak diameter, a sensor bias, a stuck flag), which a healthy run holds at their healthy values;
 * an input set from outside between calls (a co-simulation driving
   :func:`model.system.advance` in steps): :func:`model.system.set_inputs` turns it into a step
   change at the present time, replacing that input's earlier changes.
