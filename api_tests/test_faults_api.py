@@ -60,3 +60,21 @@ def test_a_bad_live_fault_gets_a_typed_error_and_the_session_goes_on(msg, words)
     assert info.value.items[0]["loc"][:2] == ["message", "fault"]
     s.advance(0.05)  # the session goes on
     assert s.faults == []
+
+
+@pytest.mark.parametrize(
+    ("fault", "words"),
+    [
+        ({"kind": "valve_gone", "size": 1}, ["kind", "valve_gone"]),
+        ({"kind": "orifice_clog", "size": 2}, ["orifice_clog", "0 .. 1"]),
+        ("orifice_clog=2@1", ["orifice_clog", "0 .. 1"]),
+        ({"kind": "supply_drop", "size": "-150 kPa"}, ["supply_drop", "p1 would be"]),
+    ],
+)
+def test_a_bad_fault_is_one_422_naming_it(client: TestClient, fault, words) -> None:
+    r = client.post("/api/simulate", json={"scenario": {"faults": [fault]}})
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert len(detail) == 1, detail
+    for w in words:
+        assert w in detail[0]["msg"], detail

@@ -44,6 +44,19 @@ Number = Annotated[
 ]
 
 
+def _object_or_text(model: type[BaseModel]) -> Any:
+    """An object of ``model``'s fields or its one-string form, passed on as given: the model
+    validates it once, so that a bad one gives one error naming it (not one per form)."""
+
+    def check(v: Any) -> Any:
+        if isinstance(v, dict) or (isinstance(v, str) and len(v) <= 200):
+            return v
+        raise ValueError(f"expected an object or a string of at most 200 characters, got {type(v).__name__}")
+
+    schema = {"anyOf": [input_model(model).model_json_schema(), {"type": "string", "maxLength": 200}]}
+    return Annotated[dict[str, Any] | str, PlainValidator(check), WithJsonSchema(schema)]
+
+
 def _input_type(ann: Any) -> Any:
     """The request-side type of a model field: floats also take unit strings, models recurse."""
     origin = typing.get_origin(ann)
@@ -51,7 +64,7 @@ def _input_type(ann: Any) -> Any:
         return Number
     if isinstance(ann, type) and issubclass(ann, BaseModel):
         if getattr(ann, "COMPACT_TEXT", False):  # also written as one string (a fault: 'kind=size@T')
-            return Union[input_model(ann), Annotated[str, Field(max_length=200)]]  # noqa: UP007
+            return _object_or_text(ann)
         return input_model(ann)
     if origin in (Union, types.UnionType):
         return Union[tuple(_input_type(a) for a in typing.get_args(ann))]  # noqa: UP007
