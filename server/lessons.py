@@ -34,8 +34,11 @@ from model.sweeps import PAPER_STUDIES
 SHIPPED = Path(__file__).parent / "lessons"  # the package's lessons
 MAX_UPLOADED = 50  # lessons kept from uploads (the oldest goes first)
 MAX_BYTES = 200_000  # the largest lesson file
-# what a step may run as a study: the page's static curves and the paper's sweeps
-STUDIES: tuple[str, ...] = tuple(CURVES) + tuple(f"sweep_{name}" for name in PAPER_STUDIES)
+# what a step may run as a study: the static curves the page's Studies tab draws, the paper's sweeps
+PAGE_CURVES = ("flapper", "actuator", "n_family")
+STUDIES: tuple[str, ...] = tuple(c for c in CURVES if c in PAGE_CURVES) + tuple(
+    f"sweep_{name}" for name in PAPER_STUDIES
+)
 RunKind = Literal["play", "run", "study", "none"]
 _ID = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
