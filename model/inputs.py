@@ -1,11 +1,14 @@
 """Inputs that change during a run: parameter steps and ramps, and inputs set between calls.
 
-One mechanism serves both:
+One mechanism serves all three:
 
 * a scenario's ``changes``, each ``{"param", "at", "until"?, "to"}``: from ``at`` the parameter is
   ``to`` (a step), or, with ``until``, it moves linearly from the value it had at ``at`` to ``to``
   at ``until`` and stays there (a ramp). ``d1`` to 60 % of its 1 mm from t = 1 s is
   ``{"param": "d1", "at": 1, "to": "0.6 mm"}``;
+* a scenario's ``faults`` (:mod:`model.faults`): each becomes rows of the same schedule, over
+  the parameters above or over the faults' own plant inputs (:data:`model.faults.HEALTHY`: a
+  leak diameter, a sensor bias, a stuck flag), which a healthy run holds at their healthy values;
 * an input set from outside between calls (a co-simulation driving
   :func:`model.system.advance` in steps): :func:`model.system.set_inputs` turns it into a step
   change at the present time, replacing that input's earlier changes.
@@ -35,6 +38,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .faults import HEALTHY, fault_changes
 from .params import ServoParams, check_physical, field_meta
 from .units import UnitError, to_si
 
@@ -162,6 +166,8 @@ class Schedule:
 
 
 def _base(name: str, p: ServoParams, sc: Any) -> float:
+    if name in HEALTHY:
+        return HEALTHY[name]
     if name in SCENARIO_INPUTS:
         v = getattr(sc, name)
         return math.nan if v is None else float(v)
@@ -171,14 +177,23 @@ def _base(name: str, p: ServoParams, sc: Any) -> float:
 
 
 def schedule(p: ServoParams, sc: Any) -> Schedule:
-    """The :class:`Schedule` of a scenario's changes over the base parameters ``p``."""
-    if not sc.changes:
+    """The :class:`Schedule` of a scenario's changes and faults (:mod:`model.faults`) over the
+    base parameters ``p``: the changes first, then the faults' rows, in onset order. A fault's
+    size is read against the base (healthy) parameters; a drift ramps from the value in effect
+    at its onset at its rate."""
+    faults = getattr(sc, "faults", None) or []
+    if not sc.changes and not faults:
         return Schedule()
+    items: list[tuple[str, float, float, float | None, float | None]] = [
+        (c.param, c.at, c.end, c.to, None) for c in sc.changes
+    ]
+    items += fault_changes(faults, p)
     now: dict[str, float] = {}
     rows = []
-    for c in sorted(sc.changes, key=lambda c: c.at):
-        v0 = now.get(c.param, _base(c.param, p, sc))
-        rows.append(Row(c.param, c.at, c.end, v0, c.to))
-        now[c.param] = c.to
+    for name, at, end, to, rate in sorted(items, key=lambda r: r[1]):
+        v0 = now.get(name, _base(name, p, sc))
+        v1 = v0 + rate * (end - at) if rate is not None else float(to)  # type: ignore[arg-type]
+        rows.append(Row(name, at, end, v0, v1))
+        now[name] = v1
     breaks = sorted({r.t0 for r in rows} | {r.t1 for r in rows})
     return Schedule(tuple(rows), tuple(breaks))

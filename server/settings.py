@@ -43,6 +43,9 @@ class Settings(BaseSettings):
         default_factory=default_data_dir,
         description="Folder of the job database ($XDG_DATA_HOME/apu-servo or ~/.local/share/apu-servo).",
     )
+    lessons_dir: Path | None = Field(
+        None, description="A folder of lesson files (*.yaml, *.json) offered beside the shipped ones."
+    )
     job_db: Path | None = Field(None, description="SQLite path; data_dir/jobs.sqlite3 when unset.")
     dask_scheduler: str | None = Field(
         None, description="tcp://host:port of a Dask scheduler; local process pool when unset."

@@ -26,6 +26,8 @@ import { setupTools } from "./tools.js";
 import { addSliders, sliderFollows, syncSliders, whatIf } from "./whatif.js";
 import { buildBatchForm, buildSignalChooser, fillDiffRuns, wireSignalTools } from "./analysis.js";
 import { applyPageState, capturePageState, linkState, loadSession, saveSession, shareUrl } from "./pagestate.js";
+import { setupLessons } from "./lessons.js";
+import { setupPresenter } from "./presenter.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -86,6 +88,7 @@ async function main() {
   watchSolverPath();
   buildPanel();
   buildController();
+  await setupLessons();
   labelStudies();
   scenarioChanged();
   loadReach();  // the live slider's reachable range, from the static chain
@@ -97,6 +100,7 @@ async function main() {
   const state = linkState(q);
   applyQuery(q);
   syncSliders();
+  await setupPresenter();
   document.body.dataset.ready = "1";
   if (state) { await applyPageState(state); syncSliders(); buildSignalChooser(); fillDiffRuns(); } else await runNow({ play: true });
   const note = versionNote(q);

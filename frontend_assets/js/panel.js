@@ -186,6 +186,7 @@ export function scenario() {
   else sc.target = withUnit($("#sc-target").value, "deg", "rad");
   const c = kind === "angle_step" ? controller() : {};
   if (Object.keys(c).length) sc.controller = c;
+  if (S.faults?.length) sc.faults = S.faults; // the faults box (lessons.js)
   return sc;
 }
 

@@ -7,9 +7,11 @@ does every websocket of ``SOCKETS``, which checks it itself before the upgrade
 """
 
 from .. import auth
-from . import fmu, health, jobs, linearize, live, params, simulate, static, tune
+from . import fmu, health, jobs, lessons, linearize, live, params, presenter, simulate, static, tune
 
-OPEN = [health.router, auth.router]
+# presenter: its websocket room admits by the join code or the presenter's token (a trainee
+# needs no server token); starting a presentation needs the server's credential (require_auth)
+OPEN = [health.router, auth.router, presenter.router]
 GUARDED = [
     params.router,
     simulate.router,
@@ -18,6 +20,7 @@ GUARDED = [
     tune.router,
     jobs.router,
     fmu.router,
+    lessons.router,
 ]
 SOCKETS = [live.router]
 ROUTERS = [*OPEN, *GUARDED, *SOCKETS]
