@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi import APIRouter, HTTPException, Request
 
 from model.faults import FAULT_DESCRIPTIONS
 
-from ..deps import require_token
 from ..lessons import LessonError, Library, as_json, parse_text, validate
 from ..schemas import ErrorOut
 from ..validation import RequestError, error_item
@@ -48,7 +47,6 @@ def lesson_route(lesson_id: str, request: Request) -> dict[str, Any]:
     "/api/lessons",
     status_code=201,
     responses={422: {"model": ErrorOut}},
-    dependencies=[Depends(require_token)],
     summary="Upload a lesson file (YAML or JSON)",
     openapi_extra={
         "requestBody": {
