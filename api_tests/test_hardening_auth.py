@@ -45,7 +45,13 @@ BAD = [
 SC = {"kind": "feedforward_step", "target": "80 deg", "t_end": 0.2}
 QUICK = {"scenario": SC, "output": {"n_points": 21}}
 JOB = {"kind": "cases", "cases": [{}], "scenario": SC}
-OPEN = {("GET", "/api/health"), ("POST", "/api/login"), ("POST", "/api/logout")}
+LESSON = {"id": "auth_check", "title": "A lesson", "steps": [{"title": "One", "caption": "One step."}]}
+OPEN = {
+    ("GET", "/api/health"),
+    ("POST", "/api/login"),
+    ("POST", "/api/logout"),
+    ("DELETE", "/api/presentations/{code}"),  # the presenter's own token ends it
+}
 
 
 def _requests(job: str) -> dict[tuple[str, str], tuple[str, dict[str, Any]]]:
@@ -61,6 +67,10 @@ def _requests(job: str) -> dict[tuple[str, str], tuple[str, dict[str, Any]]]:
         ("GET", "/api/fmu"): ("/api/fmu", {}),
         ("POST", "/api/jobs"): ("/api/jobs", {"json": JOB}),
         ("GET", "/api/jobs"): ("/api/jobs", {}),
+        ("GET", "/api/lessons"): ("/api/lessons", {}),
+        ("GET", "/api/lessons/{lesson_id}"): ("/api/lessons/guided_demo", {}),
+        ("POST", "/api/lessons"): ("/api/lessons", {"json": LESSON}),
+        ("POST", "/api/presentations"): ("/api/presentations", {}),
         ("GET", "/api/jobs/{job_id}"): (f"/api/jobs/{job}", {}),
         ("GET", "/api/jobs/{job_id}/results"): (f"/api/jobs/{job}/results", {}),
         ("DELETE", "/api/jobs/{job_id}"): (f"/api/jobs/{job}", {}),
