@@ -109,6 +109,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # the compiled path compiles (the first time) in a child process and loads in the
         # background; meanwhile the scipy path serves, so the server answers at once
         warmup.start()
+        warmup.settle_heap()  # no full-heap collection pauses of the event loop (see there)
         try:
             with dashboard.running(app, settings):
                 yield

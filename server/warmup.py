@@ -15,6 +15,7 @@ process, and one warm-up at a time is enough.
 
 from __future__ import annotations
 
+import gc
 import logging
 import subprocess
 import sys
@@ -70,6 +71,21 @@ def path_of(method: str) -> SolverPath:
     return "compiled" if method == COMPILED_METHOD else "scipy"
 
 
+def settle_heap() -> None:
+    """Move what the process holds now (the imported libraries, the compiled model) out of the
+    garbage collector's view (``gc.freeze``).
+
+    A request that allocates many containers (a JSON body nested 50,000 deep parses a thousand
+    lists before it is refused) triggers collections; every so often one is a full collection,
+    which walked the whole heap of numpy, scipy, numba and pydantic objects: a 120-200 ms pause
+    of the event loop, health included. Frozen, those objects are skipped: the same collection
+    takes well under a millisecond. Called once the app has started and again once the compiled
+    path has loaded.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def start() -> None:
     """Make the compiled path ready in the background (once per process; returns at once)."""
     global _thread
@@ -100,6 +116,7 @@ def _warm() -> None:
         if took > 2.0:
             log.warning("compiled the model's fast path in %.0f s (cached on disk for later starts)", took)
         warm_up()  # loads from the cache the child filled (or, had it failed, compiles here)
+        settle_heap()
         _ready.set()
         log.info("the compiled path is ready (%.1f s after the start)", time.monotonic() - t0)
     except Exception:  # never fatal: the reference path keeps serving
