@@ -24,6 +24,35 @@ export function decodeF32(buf) {
 }
 
 const SCENE_EVERY_MS = 1000;
+const SCENE_DRAG_FRAME_MS = 250;  // the scene's frame interval while a slider moves
+const DRAG_END_MS = 400;  // no what-if input for this long: the drag is over
+
+/** While a slider moves, the 3D client draws a frame every SCENE_DRAG_FRAME_MS instead of every
+ *  display frame. Its iframe is same-origin, so it shares this page's thread: in a browser that
+ *  renders WebGL in software, its continuous frames left the plots' requests waiting hundreds of
+ *  milliseconds. The scene stays on screen and catches up when the drag ends. */
+function sceneBudget() {
+  const w = S.whatif;
+  clearTimeout(w.dragEnd);
+  w.dragEnd = setTimeout(() => setSceneFrames(false), DRAG_END_MS);
+  setSceneFrames(true);
+}
+
+function setSceneFrames(slow) {
+  let win = null;
+  try { win = $("#scene")?.contentWindow; } catch { return; }
+  if (!win?.requestAnimationFrame) return;
+  try {
+    if (slow && !win.__apuRaf) {
+      const raf = win.requestAnimationFrame.bind(win);
+      win.__apuRaf = raf;
+      win.requestAnimationFrame = (cb) => win.setTimeout(() => raf(cb), SCENE_DRAG_FRAME_MS);
+    } else if (!slow && win.__apuRaf) {
+      win.requestAnimationFrame = win.__apuRaf;
+      delete win.__apuRaf;
+    }
+  } catch { /* the scene is not ours to slow (another origin): leave it */ }
+}
 
 function sliderRange(r, value) {
   const [lo, hi] = r.display_range || [value - 1, value + 1];
@@ -75,6 +104,7 @@ function whatIfBody() {
 /** A what-if run of the panel's values; coalesced to one in flight plus the latest pending. */
 export function whatIf(t0 = performance.now()) {
   const w = S.whatif;
+  sceneBudget();
   if (w.inflight) { w.pending = t0; return; }
   let body;
   try { body = whatIfBody(); } catch (e) { say(e.message, "error"); return; }
