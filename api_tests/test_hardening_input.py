@@ -38,6 +38,7 @@ FUZZ_LIMITS: dict[str, Any] = {
     "run_wall_time": 3.0,
     "max_body_bytes": 200_000,
     "max_stream_wall_time": 3.0,
+    "max_presentations": 100_000,  # the fuzzer starts many; the cap itself is tested in test_presenter
 }
 
 

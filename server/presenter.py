@@ -105,8 +105,9 @@ class Presentation:
 class Rooms:
     """The presentations of this server, by join code."""
 
-    def __init__(self) -> None:
+    def __init__(self, most: int = MAX_PRESENTATIONS) -> None:
         self.rooms: dict[str, Presentation] = {}
+        self.most = most
 
     def _expire(self) -> None:
         now = time.monotonic()
@@ -115,8 +116,8 @@ class Rooms:
 
     def start(self) -> Presentation:
         self._expire()
-        if len(self.rooms) >= MAX_PRESENTATIONS:
-            raise ValueError(f"{MAX_PRESENTATIONS} presentations are running; end one first")
+        if len(self.rooms) >= self.most:
+            raise ValueError(f"{self.most} presentations are running; end one first")
         while True:
             code = "".join(secrets.choice(CODE_ALPHABET) for _ in range(CODE_LENGTH))
             if code not in self.rooms:

@@ -113,6 +113,9 @@ class Settings(BaseSettings):
     max_live_sessions: int = Field(50, gt=0, description="Live sessions at once.")
     max_ws_message_bytes: int = Field(16_384, gt=0, description="Largest websocket message.")
     max_ws_messages_per_s: float = Field(100.0, gt=0, description="Websocket messages per second per client.")
+    max_presentations: int = Field(
+        20, gt=0, description="Presentations (presenter mode) at once; more are refused with 503."
+    )
     max_streams_per_client: int = Field(4, gt=0, description="Open SSE streams per client address.")
     # connection-level limits (server/serving.py): answered before a request reaches the app
     max_header_bytes: int = Field(

@@ -77,8 +77,6 @@ async function main() {
   $("#demo-prev").addEventListener("click", () => demoGo(S.demo - 1));
   $("#demo-exit").addEventListener("click", () => { $("#demo").hidden = true; S.demo = -1; });
   window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
-  setupFit();
-  setupTools();
 
   drawPlots();
   try {
@@ -90,6 +88,8 @@ async function main() {
   buildController();
   await setupLessons();
   labelStudies();
+  setupFit();  // after the panel: the FMU link carries the preset and the parameters
+  setupTools();
   scenarioChanged();
   loadReach();  // the live slider's reachable range, from the static chain
   addSliders();

@@ -50,11 +50,11 @@ def lesson_route(lesson_id: str, request: Request) -> dict[str, Any]:
     summary="Upload a lesson file (YAML or JSON)",
     openapi_extra={
         "requestBody": {
-            "content": {
-                "application/json": {"schema": {"type": "object"}},
-                "application/yaml": {"schema": {"type": "string"}},
-                "text/plain": {"schema": {"type": "string"}},
-            },
+            # YAML is accepted too (Content-Type application/yaml or text/plain: the same lesson as
+            # text); the document names JSON only, which every generated client can send
+            "content": {"application/json": {"schema": {"type": "object"}}},
+            "description": "The lesson as JSON; the same lesson as YAML text is accepted too "
+            "(Content-Type application/yaml or text/plain).",
             "required": True,
         }
     },

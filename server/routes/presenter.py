@@ -16,7 +16,7 @@ router = APIRouter(tags=["presenter"])
 def rooms_of(app: Any) -> Rooms:
     rooms = getattr(app.state, "presentations", None)
     if rooms is None:
-        rooms = app.state.presentations = Rooms()
+        rooms = app.state.presentations = Rooms(app.state.settings.max_presentations)
     return rooms
 
 
