@@ -13,6 +13,20 @@ import { runStudy } from "./studies.js";
 
 const DEG = Math.PI / 180;
 const cache = new Map();
+let stepSeq = 0; // the latest lessonGo: an older one still waiting for its run does not finish
+
+/** Until no run is in flight (the page's first run, an auto-run, a follower's page state). */
+export async function idle() {
+  while (S.busy) await new Promise((r) => setTimeout(r, 20));
+}
+
+/** The step's own run, on screen before the step is done: runNow only queues another run while
+ * one is in flight, so the run in flight is waited for first. */
+async function runStep(opts) {
+  await idle();
+  S.again = false; // this run carries the step's values
+  return runNow(opts);
+}
 
 async function lesson(id) {
   if (!cache.has(id)) cache.set(id, await api(`/api/lessons/${encodeURIComponent(id)}`, null, { method: "GET" }));
@@ -110,6 +124,7 @@ export async function lessonGo(id, i) {
   let les;
   try { les = await lesson(id); } catch (e) { say(e.message, "error"); return; }
   if (i < 0 || i >= les.steps.length) return;
+  const seq = ++stepSeq;
   S.lessonId = id;
   S.demo = i;
   const st = les.steps[i];
@@ -121,13 +136,17 @@ export async function lessonGo(id, i) {
   $("#demo-prev").disabled = i === 0;
   $("#demo-next").disabled = i === les.steps.length - 1;
   $("#speed").value = "0.5";
+  delete $("#demo").dataset.done;
+  await idle(); // the previous step's run, kept beside this one
+  if (seq !== stepSeq) return;
   if (st.clear_compare) clearCompare();
   else if (st.keep && S.run) keepRun();
   setStepParams(st);
   ask(st.question);
   document.dispatchEvent(new CustomEvent("lesson-step", { detail: { id, step: i, question: st.question } }));
-  if (st.run === "play" || st.run === "run") await runNow({ play: st.run === "play" });
-  else if (st.run === "study") await runStudy(st.study);
+  if (st.run === "play" || st.run === "run") await runStep({ play: st.run === "play" });
+  else if (st.run === "study") { await idle(); await runStudy(st.study); }
+  if (seq !== stepSeq) return;
   lookAt(st.highlight);
   $("#demo").dataset.done = String(i + 1);
 }

@@ -9,12 +9,12 @@
  */
 import { $, S } from "./state.js";
 import { api, say } from "./api.js";
-import { lessonGo } from "./lessons.js";
+import { idle, lessonGo } from "./lessons.js";
 import { setPlaying, setTime } from "./playback.js";
 
 const RATE_MS = 1000 / 30;
 let pageState = null; // pagestate.js, where the page has it
-const P = { ws: null, code: null, token: null, role: null, following: true, latest: null, last: "", timer: null };
+const P = { ws: null, code: null, token: null, role: null, following: true, latest: null, last: "", timer: null, applied: "", pending: null, applying: null };
 
 async function loadPageState() {
   if (pageState !== null) return pageState;
@@ -35,11 +35,42 @@ function capture() {
   return out;
 }
 
-async function apply(st) {
-  if (st.page && pageState?.applyPageState) await pageState.applyPageState(st.page.state);
+/** The page state without its clock: what, changed, is put on screen again (the clock alone
+ * moves at up to 30 Hz while the trainer plays; it only sets the time). */
+function pageKey(state) {
+  const { view, ...rest } = state || {};
+  const { t, ...still } = view || {};
+  return JSON.stringify({ ...rest, view: still });
+}
+
+async function applyOne(st) {
+  if (st.page && pageState?.applyPageState) {
+    const key = pageKey(st.page.state);
+    if (key !== P.applied) {
+      await idle(); // the page's own run first: applyPageState's run is not queued behind it
+      P.applied = key;
+      await pageState.applyPageState(st.page.state);
+    }
+  }
   const les = st.lesson;
   if (les && (les.id !== S.lessonId || les.step !== S.demo)) await lessonGo(les.id, les.step);
   if (S.run) { setPlaying(false); setTime(st.t); if (st.playing) setPlaying(true); }
+}
+
+/** A follower applies one state at a time, the latest: states arrive faster than runs finish. */
+function apply(st) {
+  P.pending = st;
+  if (!P.applying) {
+    P.applying = (async () => {
+      while (P.pending) {
+        const next = P.pending;
+        P.pending = null;
+        try { await applyOne(next); } catch (e) { say(`Cannot follow: ${e.message}`, "error"); }
+      }
+      P.applying = null;
+    })();
+  }
+  return P.applying;
 }
 
 /** The trainer: start a presentation and send the page's state while it changes. */
@@ -92,7 +123,7 @@ function setFollowing(on) {
   document.body.classList.toggle("following", on);
   for (const el of document.querySelectorAll("#panel, header, #demo .demo-buttons, #lesson-pick, #lesson-file")) el.inert = on;
   $("#presenter-follow").textContent = on ? "Detach" : "Follow";
-  if (on && P.latest) apply(P.latest);
+  if (on && P.latest) { P.applied = ""; apply(P.latest); } // back to the trainer's state, whole
 }
 
 /** A trainee: follow presentation ``code`` read-only. */
