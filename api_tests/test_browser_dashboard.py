@@ -273,7 +273,11 @@ def test_run_fills_plots(page):
 def test_scene_buttons_drive_the_page(page):
     """The scene's own Playback buttons (viser GUI, in the iframe) reach the page's clock."""
     frame = page.frame_locator("#scene")
-    frame.locator("text=Playback").first.evaluate("e => e.click()")
+    frame.locator("text=Connected").first.wait_for()
+    _dismiss_notice(page)
+    # viser's panel starts minimised to its bar, its folders closed: open both as a user would
+    frame.get_by_role("button", name="Expand panel").click()
+    frame.locator("text=Playback").first.click()
     pause = frame.get_by_role("button", name="Pause")
     pause.wait_for()
     page.evaluate("setPlaying(true)")

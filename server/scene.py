@@ -336,19 +336,25 @@ class ClientScene:
 
     def set_camera(self, view: str = "fit") -> None:
         cam = self.client.camera
-        aspect, fov = 1.6, CAMERA_FOV
+        aspect, fov = self._aspect() or 1.6, CAMERA_FOV
         with contextlib.suppress(Exception):
-            aspect, fov = float(cam.aspect), float(cam.fov)
+            given = float(cam.fov)
+            if math.isfinite(given) and 0.0 < given < math.pi:
+                fov = given
         position, look_at = camera_for(self.geom, view, aspect, fov)
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(look_at))):
+            return  # never a camera at NaN: the picture would go blank until the next framing
         cam.up_direction = (0.0, 0.0, 1.0)
         cam.look_at = look_at
         cam.position = position
 
     def _aspect(self) -> float | None:
         try:
-            return float(self.client.camera.aspect)
+            aspect = float(self.client.camera.aspect)
         except (AssertionError, ZeroDivisionError):  # the client has not reported its camera yet
             return None
+        # a picture of zero height (a hidden or resizing iframe) reports NaN or infinity
+        return aspect if math.isfinite(aspect) and aspect > 0.0 else None
 
     # --- the scene -----------------------------------------------------------------------------
     def _build_scene(self) -> None:
