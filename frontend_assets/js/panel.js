@@ -197,27 +197,6 @@ export function scenarioChanged() {
   $("#controller").hidden = k !== "angle_step";
 }
 
-export function shareQuery() {
-  const q = new URLSearchParams();
-  // the versions the link was made under: a later model that computes otherwise says so on open
-  q.set("v", `${S.meta.versions.format_version}.${S.meta.versions.model_version}`);
-  q.set("preset", $("#preset").value);
-  q.set("kind", $("#sc-kind").value);
-  if ($("#sc-kind").value === "current_step") q.set("current", $("#sc-current").value); else q.set("target", $("#sc-target").value);
-  q.set("t_end", $("#sc-tend").value);
-  if ($("#sc-start").value !== "unpressurised") q.set("start", $("#sc-start").value);
-  const vals = presetValues($("#preset").value);
-  for (const r of paramRows()) {
-    const el = document.getElementById(`p-${r.name}`);
-    if (el && el.value !== displayValueOf(r, vals[r.name])) q.set(`p.${r.name}`, el.value);
-  }
-  for (const d of controllerDefs()) {
-    const el = document.getElementById(`c-${d.name}`);
-    if (el && ctrlValue(el) !== el.dataset.default) q.set(`c.${d.name}`, ctrlValue(el));
-  }
-  return q;
-}
-
 /** A note when a link was made under another model version (null when it matches or is unversioned). */
 export function versionNote(q) {
   const v = q.get("v");
