@@ -48,6 +48,10 @@ CHROME_ARGS = [
 IN_CI = os.environ.get("CI", "").lower() == "true"
 
 
+# the page's server as `apu-servo serve` runs it (server/serving.py: its limits and proxy options)
+SERVE = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1"]
+
+
 def _unavailable(why: str) -> None:
     if IN_CI:
         pytest.fail(f"browser tests cannot run under CI=true: {why}")
@@ -77,13 +81,7 @@ def base_url(tmp_path_factory: pytest.TempPathFactory):
     log = open(data / "server.log", "w")  # noqa: SIM115 (kept open for the process's life)
     proc = subprocess.Popen(
         [
-            sys.executable,
-            "-m",
-            "uvicorn",
-            "server.app:create_app",
-            "--factory",
-            "--host",
-            "127.0.0.1",
+            *SERVE,
             "--port",
             str(port),
             "--log-level",

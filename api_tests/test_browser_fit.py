@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
@@ -17,7 +16,7 @@ from model import ServoParams
 from model.flow import static_pressure
 from model.torque_motor import gap
 
-from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, _free_port, _unavailable
+from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, SERVE, _free_port, _unavailable
 
 pytestmark = pytest.mark.browser
 
@@ -32,7 +31,7 @@ def page(tmp_path_factory: pytest.TempPathFactory):
         _unavailable("the playwright package is not installed")
     port, data = _free_port(), tmp_path_factory.mktemp("data")
     env = {**os.environ, "APU_SERVO_DATA_DIR": str(data), "APU_SERVO_VISER": "false", "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory", "--host", "127.0.0.1"]
+    cmd = SERVE
     log = open(data / "server.log", "w")  # noqa: SIM115 (kept open for the process's life)
     proc = subprocess.Popen(
         [*cmd, "--port", str(port)], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT

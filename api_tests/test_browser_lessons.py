@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, _free_port, _unavailable
+from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, SERVE, _free_port, _unavailable
 
 pytestmark = pytest.mark.browser
 
@@ -31,7 +30,7 @@ def page(tmp_path_factory: pytest.TempPathFactory):
     port = _free_port()
     data = tmp_path_factory.mktemp("data")
     env = {**os.environ, "APU_SERVO_DATA_DIR": str(data), "APU_SERVO_VISER": "false", "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory", "--host", "127.0.0.1"]
+    cmd = SERVE
     proc = subprocess.Popen([*cmd, "--port", str(port), "--log-level", "warning"], cwd=ROOT, env=env)
     url = f"http://127.0.0.1:{port}"
     try:

@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-from .test_browser_dashboard import ARTIFACTS, CHROME_ARGS, CHROMIUM, _free_port, _unavailable
+from .test_browser_dashboard import ARTIFACTS, CHROME_ARGS, CHROMIUM, SERVE, _free_port, _unavailable
 
 pytestmark = pytest.mark.browser
 
@@ -44,8 +43,7 @@ def guarded_url(tmp_path_factory: pytest.TempPathFactory):
         "APU_SERVO_API_TOKEN": TOKEN,
         "PYTHONPATH": str(ROOT),
     }
-    cmd = [sys.executable, "-m", "uvicorn", "server.app:create_app", "--factory", "--no-proxy-headers"]
-    cmd += ["--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"]
+    cmd = [*SERVE, "--port", str(port), "--log-level", "warning"]
     log = open(data / "server.log", "w")  # noqa: SIM115 (kept open for the process's life)
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
