@@ -42,6 +42,16 @@ def settings(tmp_path: Path) -> Settings:
 
 
 @pytest.fixture
+def compiled() -> None:
+    """The compiled path is loaded in this process: a test that compares two answers gets both
+    from one path (a fresh server answers on the scipy path while it compiles, ``server.warmup``)."""
+    from server import warmup
+
+    warmup.start()
+    assert warmup.wait(600), "the compiled path did not load"
+
+
+@pytest.fixture
 def client(settings: Settings) -> Iterator[TestClient]:
     with TestClient(create_app(settings)) as c:
         yield c

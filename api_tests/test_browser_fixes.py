@@ -282,15 +282,22 @@ def test_the_filter_leaves_no_empty_group_heading(page: Any) -> None:
 
 
 def test_t_end_messages_quote_the_servers_range(page: Any) -> None:
-    for value in ("0", "120"):
-        _set(page, "#sc-tend", value)
-        page.wait_for_function("document.querySelector('#message').classList.contains('error')")
-        text = _message(page)[1]
-        assert "0.001 .. 60 s" in text and "3600" not in text, text
-        assert page.eval_on_selector("#sc-tend", "e => e.classList.contains('bad')")
-    n = _runs(page)
-    _set(page, "#sc-tend", "3")
-    _wait_run_after(page, n)
+    try:
+        for value in ("0", "120"):
+            page.evaluate("window.say('')")  # the previous value's error is not this value's
+            _set(page, "#sc-tend", value)
+            # the answer to this value: an error, not the message of the run it started
+            page.wait_for_function(
+                "(() => { const m = document.querySelector('#message');"
+                " return m.classList.contains('error') && !/^Running/.test(m.textContent); })()"
+            )
+            text = _message(page)[1]
+            assert "0.001 .. 60 s" in text and "3600" not in text, text
+            assert page.eval_on_selector("#sc-tend", "e => e.classList.contains('bad')")
+    finally:  # the module's later tests share the page
+        n = _runs(page)
+        _set(page, "#sc-tend", "3")
+        _wait_run_after(page, n)
 
 
 # --- first start: the page shows the path -------------------------------------------------------

@@ -13,7 +13,7 @@ BODY = {
 }
 
 
-def test_f32_equals_the_json_series(client):
+def test_f32_equals_the_json_series(compiled, client):
     js = client.post("/api/simulate", json=BODY).json()
     r = client.post("/api/simulate?format=f32", json=BODY)
     assert r.status_code == 200

@@ -33,7 +33,7 @@ def _concat(events: list[dict]) -> dict[str, list]:
     return cols
 
 
-def test_stream_samples_equal_post(live_server: ThreadServer) -> None:
+def test_stream_samples_equal_post(compiled: None, live_server: ThreadServer) -> None:
     with httpx.Client(base_url=live_server.url, timeout=60) as c:
         post = c.post("/api/simulate", json=REQ).json()
         events = _stream_get(c, REQ)
