@@ -1,35 +1,28 @@
 """The dashboard in headless Chromium (Debian's /usr/bin/chromium, driven by Playwright).
 
-One uvicorn process serves ``create_app`` on a free loopback port with a temporary data directory;
-one page goes through the checks in order (page, scene, run, re-run, compare, bad value, demo), so
-the scene's one-time shader compile is paid once. Nothing waits on a clock: every wait is for a
-state of the page, with a generous ceiling.
+The tier's server and browser (``conftest``); one page goes through the checks in order (page,
+scene, run, re-run, compare, bad value, demo), so the scene's one-time shader compile is paid once.
+Nothing waits on a clock: every wait is for a state of the page, with a generous ceiling.
 
-Skips where chromium or Playwright is missing, and fails instead under ``CI=true``.
 Screenshots: every step under ``test-artifacts/browser/``; with ``APU_SERVO_UPDATE_SCREENSHOT=1`` the
 dashboard mid-animation also replaces ``docs/screenshot.png`` (the README's).
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
-import socket
-import subprocess
-import sys
 import time
-import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
+from .kit import ARTIFACTS, ROOT, dismiss_notice, open_page, scene_drawn, scene_pixels, shot, wait_run
+
 pytestmark = pytest.mark.browser
 
-ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM = Path("/usr/bin/chromium")
-ARTIFACTS = ROOT / "test-artifacts" / "browser"
 # The README's screenshot is rewritten only on request (APU_SERVO_UPDATE_SCREENSHOT=1), so that a
 # test run leaves the tree clean; otherwise it goes with the other artifacts.
 SCREENSHOT = (
@@ -37,110 +30,16 @@ SCREENSHOT = (
     if os.environ.get("APU_SERVO_UPDATE_SCREENSHOT") == "1"
     else ARTIFACTS / "screenshot.png"
 )
-CHROME_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
-IN_CI = os.environ.get("CI", "").lower() == "true"
-
-
-# the page's server as `apu-servo serve` runs it (server/serving.py: its limits and proxy options)
-SERVE = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1"]
-
-
-def _unavailable(why: str) -> None:
-    if IN_CI:
-        pytest.fail(f"browser tests cannot run under CI=true: {why}")
-    pytest.skip(f"browser tests skipped: {why}")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
-def base_url(tmp_path_factory: pytest.TempPathFactory):
-    """uvicorn serving create_app on 127.0.0.1, viser on a free loopback port, a temp data dir."""
-    if not CHROMIUM.exists():
-        _unavailable(f"{CHROMIUM} is missing (apt-get install -y chromium)")
-    port = _free_port()
-    data = tmp_path_factory.mktemp("data")
-    env = {
-        **os.environ,
-        "APU_SERVO_DATA_DIR": str(data),
-        "APU_SERVO_VISER_PORT": str(_free_port()),
-        "APU_SERVO_VISER": "true",
-        "PYTHONPATH": str(ROOT),
-    }
-    log = open(data / "server.log", "w")  # noqa: SIM115 (kept open for the process's life)
-    proc = subprocess.Popen(
-        [
-            *SERVE,
-            "--port",
-            str(port),
-            "--log-level",
-            "warning",
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(url + "/api/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                log.flush()
-                pytest.fail("the server did not start:\n" + (data / "server.log").read_text()[-3000:])
-            time.sleep(0.2)
-        yield url
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
-
-
-@pytest.fixture(scope="module")
-def page(base_url: str):
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _unavailable("the playwright package is not installed (pip install playwright)")
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
-        ctx = browser.new_context(viewport={"width": 1600, "height": 950})
-        pg = ctx.new_page()
-        errors: list[str] = []
-        pg.on("pageerror", lambda e: errors.append(str(e)))
-        pg.errors = errors  # type: ignore[attr-defined]
-        # the page must work offline: every request it makes stays on this server
-        foreign: list[str] = []
-        ctx.on("request", lambda r: foreign.append(r.url) if _foreign(r.url, base_url) else None)
-        pg.foreign = foreign  # type: ignore[attr-defined]
-        pg.set_default_timeout(60_000)
-        # record what the page sends over its scene channel (WS /dashboard/scene)
-        pg.add_init_script(SCENE_SPY)
-        pg.goto(base_url + "/")
-        yield pg
-        ctx.close()
-        browser.close()
+def page(browser: Any, base_url: str) -> Iterator[Any]:
+    # the page must work offline: every request it makes stays on this server
+    pg = open_page(browser, base_url + "/", 1600, 950, init_script=SCENE_SPY, timeout=60_000)
+    pg.foreign = [u for u in pg.requests if _foreign(u, base_url)]
+    pg.on("request", lambda r: pg.foreign.append(r.url) if _foreign(r.url, base_url) else None)
+    yield pg
+    pg.context.close()
 
 
 SCENE_SPY = """
@@ -162,45 +61,8 @@ def _foreign(url: str, base_url: str) -> bool:
     return parts.netloc != urlsplit(base_url).netloc
 
 
-def _shot(page, name: str) -> Path:
-    path = ARTIFACTS / f"{name}.png"
-    page.screenshot(path=str(path))
-    return path
-
-
-def _dismiss_notice(page) -> None:
-    """Close viser's notice about software WebGL (headless chromium): it would cover the scene."""
-    close = page.frame_locator("#scene").locator(".mantine-Notification-closeButton")
-    with contextlib.suppress(Exception):
-        for _ in range(close.count()):
-            # a DOM click: the notice keeps moving ("not stable") while the scene renders
-            close.first.evaluate("b => b.click()")
-
-
-def _scene_pixels(page):
-    """The scene iframe's pixels as an (h, w, 3) array."""
-    import numpy as np
-    from PIL import Image
-
-    png = page.locator("#scene").screenshot()
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-
-
-def _scene_drawn(px) -> bool:
-    """The plate's orange or the crank's blue shows: the scene drew the mechanism."""
-    import numpy as np
-
-    r, g, b = px[..., 0], px[..., 1], px[..., 2]
-    orange = (r > 150) & (g > 70) & (g < 160) & (b < 90)
-    return int(np.count_nonzero(orange)) > 200
-
-
 def _run_count(page) -> int:
     return page.evaluate("S.runCount")
-
-
-def _wait_run(page, n: int) -> None:
-    page.wait_for_function(f"S.runCount >= {n} && !S.busy")
 
 
 def test_page_loads(page):
@@ -218,24 +80,24 @@ def test_scene_connects_and_draws(page):
     frame = page.frame_locator("#scene")
     frame.locator("text=Connected").first.wait_for(timeout=60_000)
     page.wait_for_function("document.querySelector('#scene-status').textContent.includes('connected')")
-    _wait_run(page, 1)
+    wait_run(page, 1)
     deadline = time.monotonic() + 60
-    while not _scene_drawn(_scene_pixels(page)):
+    while not scene_drawn(scene_pixels(page)):
         assert time.monotonic() < deadline, "the scene never drew the mechanism"
         time.sleep(0.5)
-    _dismiss_notice(page)
+    dismiss_notice(page)
     # slow playback from the start: the plate is opening, so the picture must change
     page.select_option("#speed", "0.1")
     page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
     page.wait_for_function("S.t > 0.04")
-    a = _scene_pixels(page)
+    a = scene_pixels(page)
     page.wait_for_function("S.t > 0.25")
-    b = _scene_pixels(page)
+    b = scene_pixels(page)
     import numpy as np
 
     changed = np.count_nonzero(np.abs(a - b).sum(axis=-1) > 40)
     assert changed > 2000, f"only {changed} pixels changed while the run played"
-    _shot(page, "1-scene-playing")
+    shot(page, "1-scene-playing")
     # from here on, runs play once and quickly: software WebGL is costly on a shared machine
     page.evaluate("setPlaying(false)")
     page.uncheck("#loop")
@@ -243,7 +105,7 @@ def test_scene_connects_and_draws(page):
 
 
 def test_run_fills_plots(page):
-    _wait_run(page, 1)
+    wait_run(page, 1)
     lengths = page.evaluate("S.plots.map(p => [p.key, p.u.data[1].filter(v => v !== null).length])")
     assert [k for k, _ in lengths] == ["p2", "y", "v", "theta", "current"]
     assert all(n > 100 for _, n in lengths), lengths
@@ -272,7 +134,7 @@ def test_scene_buttons_drive_the_page(page):
     """The scene's own Playback buttons (viser GUI, in the iframe) reach the page's clock."""
     frame = page.frame_locator("#scene")
     frame.locator("text=Connected").first.wait_for()
-    _dismiss_notice(page)
+    dismiss_notice(page)
     # viser's panel starts minimised to its bar, its folders closed: open both as a user would
     frame.get_by_role("button", name="Expand panel").click()
     frame.locator("text=Playback").first.click()
@@ -291,12 +153,12 @@ def test_parameter_change_reruns(page):
     before = page.locator("#metrics tbody tr").first.inner_text()
     page.fill("#p-d1", "0.75")
     page.press("#p-d1", "Tab")  # change event: auto-run
-    _wait_run(page, n + 1)
+    wait_run(page, n + 1)
     assert "d1=0.75 mm" in page.locator("#legend").inner_text()
     after = page.locator("#metrics tbody tr").first.inner_text()
     assert after != before
     assert "p.d1=0.75" in page.url  # the shareable URL carries the change
-    _shot(page, "2-rerun")
+    shot(page, "2-rerun")
 
 
 def test_compare_overlay_shows_two_traces(page):
@@ -304,7 +166,7 @@ def test_compare_overlay_shows_two_traces(page):
     page.click("#keep")
     page.fill("#p-d1", "0.5")
     page.press("#p-d1", "Tab")
-    _wait_run(page, n + 1)
+    wait_run(page, n + 1)
     legend = page.locator("#legend > span")
     assert legend.count() == 2
     traces = page.evaluate("S.plots[0].u.series.length - 1")
@@ -312,7 +174,7 @@ def test_compare_overlay_shows_two_traces(page):
     colours = page.evaluate("S.plots[0].u.series.slice(1).map(s => s._stroke || s.stroke)")
     assert len(set(map(str, colours))) == 2
     assert page.locator("#metrics tbody tr").count() == 2
-    _shot(page, "3-compare")
+    shot(page, "3-compare")
     page.click("#clear-compare")
 
 
@@ -326,7 +188,7 @@ def test_bad_value_shows_error(page):
     assert "d1" in text and "allowed range" in text, text
     assert "bad" in (page.locator("#p-d1").get_attribute("class") or "")
     assert _run_count(page) == n  # nothing ran
-    _shot(page, "4-bad-value")
+    shot(page, "4-bad-value")
     page.click("#reset")
 
 
@@ -343,15 +205,15 @@ def test_demo_advances(page):
     assert _run_count(page) >= n + 2
     # the first step's run is kept for comparison with the smaller orifice
     assert page.locator("#metrics tbody tr").count() == 2
-    _shot(page, "5-demo")
+    shot(page, "5-demo")
     # the README's screenshot: the dashboard mid-animation (the smaller orifice's plate on its way
     # open, the first step's run kept beside it)
     page.select_option("#speed", "0.1")
-    _dismiss_notice(page)
+    dismiss_notice(page)
     page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
     page.wait_for_function("S.t > 0.42")
     SCREENSHOT.parent.mkdir(exist_ok=True)
-    _dismiss_notice(page)
+    dismiss_notice(page)
     page.evaluate("window.scrollTo(0, 0)")
     page.screenshot(path=str(SCREENSHOT))
     page.evaluate("setPlaying(false)")
@@ -367,7 +229,7 @@ def test_live_mode_plate_follows_the_slider(page):
         "const s = document.querySelector('#live-slider'); s.value = '80';s.dispatchEvent(new Event('input'))"
     )
     page.wait_for_function("S.liveBuf.theta.length && S.liveBuf.theta.at(-1) > 75", timeout=60_000)
-    _shot(page, "6-live")
+    shot(page, "6-live")
     page.click("#live-toggle")
     page.wait_for_function("S.live === null")
     page.click("button[data-tab='tab-params']")
@@ -426,7 +288,7 @@ def test_studies_one_click(page):
         assert page.evaluate("S.studyPlot.series.length") >= 2
     assert page.evaluate("S.studyPlot.series.length") == 6  # five cases of d1 and the x axis
     assert "settling time" in page.inner_text("#study-caption")
-    _shot(page, "7-study")
+    shot(page, "7-study")
     page.click("button[data-tab='tab-params']")
 
 

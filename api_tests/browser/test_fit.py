@@ -3,10 +3,6 @@ sensitivity bar chart, the FMU link. Every wait is for a state of the page, with
 
 from __future__ import annotations
 
-import os
-import subprocess
-import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -16,52 +12,18 @@ from model import ServoParams
 from model.flow import static_pressure
 from model.torque_motor import gap
 
-from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, SERVE, _free_port, _unavailable
+from .kit import open_page
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory: pytest.TempPathFactory):
-    if not CHROMIUM.exists():
-        _unavailable(f"{CHROMIUM} is missing")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _unavailable("the playwright package is not installed")
-    port, data = _free_port(), tmp_path_factory.mktemp("data")
-    env = {**os.environ, "APU_SERVO_DATA_DIR": str(data), "APU_SERVO_VISER": "false", "PYTHONPATH": str(ROOT)}
-    cmd = SERVE
-    log = open(data / "server.log", "w")  # noqa: SIM115 (kept open for the process's life)
-    proc = subprocess.Popen(
-        [*cmd, "--port", str(port)], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(300):
-            try:
-                with urllib.request.urlopen(url + "/api/health", timeout=2):
-                    break
-            except OSError:
-                if proc.poll() is not None:
-                    pytest.fail("the server did not start:\n" + (data / "server.log").read_text()[-3000:])
-                time.sleep(0.2)
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
-            pg = browser.new_page(viewport={"width": 1400, "height": 900})
-            errors: list[str] = []
-            pg.on("pageerror", lambda e: errors.append(str(e)))
-            pg.errors = errors  # type: ignore[attr-defined]
-            pg.set_default_timeout(120_000)
-            pg.goto(url + "/")
-            pg.wait_for_selector("body[data-ready='1']")
-            pg.click("button[data-tab='tab-fit']")
-            yield pg
-            browser.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-        log.close()
+def page(browser, base_url: str):
+    pg = open_page(browser, base_url + "/", 1400, 900)
+    pg.wait_for_selector("body[data-ready='1']")
+    pg.click("button[data-tab='tab-fit']")
+    yield pg
+    pg.context.close()
 
 
 def static_csv(path: Path, d1: float = 0.9e-3) -> Path:

@@ -1,8 +1,7 @@
 """The dashboard's analysis tools and four of its bugs, in headless Chromium (Playwright).
 
-One server (the fixture of ``test_browser_dashboard``) and one page for the module; the checks run
-in order on that page. Nothing waits on a clock: every wait is for a state of the page. Skips
-where chromium or Playwright is missing, and fails instead under ``CI=true``. Screenshots at
+The tier's server and browser (``conftest``) and one page for the module; the checks run
+in order on that page. Nothing waits on a clock: every wait is for a state of the page. Screenshots at
 1024x700 and 1400x900 go to ``test-artifacts/browser/tools-*.png``.
 """
 
@@ -15,37 +14,18 @@ from pathlib import Path
 
 import pytest
 
-from api_tests.test_browser_dashboard import ARTIFACTS, CHROME_ARGS, CHROMIUM, _unavailable, base_url
-
-__all__ = ["base_url"]  # the module-scoped server fixture, used here too
+from .kit import ARTIFACTS, open_page
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
-def page(base_url: str):
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _unavailable("the playwright package is not installed (pip install playwright)")
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
-        ctx = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
-        pg = ctx.new_page()
-        errors: list[str] = []
-        pg.on("pageerror", lambda e: errors.append(str(e)))
-        pg.errors = errors  # type: ignore[attr-defined]
-        requests: list[str] = []
-        pg.on("request", lambda r: requests.append(r.url))
-        pg.requests = requests  # type: ignore[attr-defined]
-        pg.set_default_timeout(120_000)
-        pg.goto(base_url + "/")
-        pg.wait_for_function("S.runCount >= 1 && !S.busy")
-        pg.evaluate("setPlaying(false)")
-        yield pg
-        ctx.close()
-        browser.close()
+def page(browser, base_url: str):
+    pg = open_page(browser, base_url + "/", 1400, 900, accept_downloads=True)
+    pg.wait_for_function("S.runCount >= 1 && !S.busy")
+    pg.evaluate("setPlaying(false)")
+    yield pg
+    pg.context.close()
 
 
 def _wait_run(page, n: int) -> None:

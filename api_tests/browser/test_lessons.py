@@ -1,60 +1,25 @@
 """Lessons on the page, in headless Chromium: pick a lesson, its faults and question, an upload.
 
-One uvicorn process without the 3D scene (the lessons do not need it, and software WebGL is the
-slow part of a headless page), one page; every wait is for a state of the page.
+The tier's server and browser (``conftest``) and one page for the module; every wait is for a
+state of the page.
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
 
-from .test_browser_dashboard import CHROME_ARGS, CHROMIUM, ROOT, SERVE, _free_port, _unavailable
+from .kit import open_page
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory: pytest.TempPathFactory):
-    if not CHROMIUM.exists():
-        _unavailable(f"{CHROMIUM} is missing (apt-get install -y chromium)")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _unavailable("the playwright package is not installed (pip install playwright)")
-    port = _free_port()
-    data = tmp_path_factory.mktemp("data")
-    env = {**os.environ, "APU_SERVO_DATA_DIR": str(data), "APU_SERVO_VISER": "false", "PYTHONPATH": str(ROOT)}
-    cmd = SERVE
-    proc = subprocess.Popen([*cmd, "--port", str(port), "--log-level", "warning"], cwd=ROOT, env=env)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(300):
-            try:
-                with urllib.request.urlopen(url + "/api/health", timeout=2):
-                    break
-            except OSError:
-                if proc.poll() is not None:
-                    pytest.fail("the server did not start")
-                time.sleep(0.2)
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
-            pg = browser.new_page(viewport={"width": 1600, "height": 950})
-            errors: list[str] = []
-            pg.on("pageerror", lambda e: errors.append(str(e)))
-            pg.errors = errors  # type: ignore[attr-defined]
-            pg.set_default_timeout(60_000)
-            pg.goto(url + "/")
-            yield pg
-            browser.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+def page(browser, base_url: str):
+    pg = open_page(browser, base_url + "/", 1600, 950, timeout=60_000)
+    yield pg
+    pg.context.close()
 
 
 BAD = "id: broken\ntitle: Broken\nsteps:\n  - {title: One, caption: x, params: {d1: -1 mm}}\n"

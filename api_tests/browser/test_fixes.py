@@ -1,132 +1,26 @@
 """The dashboard bugs a new user hit, in headless Chromium (Debian's /usr/bin/chromium, Playwright).
 
-One server (``apu-servo serve`` as a subprocess on a free loopback port, viser on a free port of
-its own) and one browser for the module; the restart test stops that server and starts it again
-on the same port under the open page. Every wait is for a state of the page, with a generous
-ceiling; nothing is timed. Skips where chromium or Playwright is missing, fails under ``CI=true``.
-Screenshots at 1024x700 and 1400x900 go to ``test-artifacts/browser/fixes-*.png``.
+The tier's server and browser (``conftest``); the restart test stops that server and starts it
+again on the same port under the open page (last here: the tier's later modules open their pages
+on the restarted server). Every wait is for a state of the page, with a generous ceiling; nothing
+is timed. Screenshots at 1024x700 and 1400x900 go to ``test-artifacts/browser/fixes-*.png``.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import socket
-import subprocess
-import sys
 import time
-import urllib.request
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
 
+from .kit import ARTIFACTS, LONG, Server, dismiss_notice, open_page, scene_drawn, scene_pixels
+
 pytestmark = pytest.mark.browser
-
-ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM = Path("/usr/bin/chromium")
-ARTIFACTS = ROOT / "test-artifacts" / "browser"
-IN_CI = os.environ.get("CI", "").lower() == "true"
-CHROME_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
-LONG = 120_000  # ms: a generous ceiling for any state of the page (a loaded machine)
-
-
-def _unavailable(why: str) -> None:
-    if IN_CI:
-        pytest.fail(f"browser tests cannot run under CI=true: {why}")
-    pytest.skip(f"browser tests skipped: {why}")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-class Server:
-    """``apu-servo serve --port <port>`` as a subprocess, which can be stopped and started again."""
-
-    def __init__(self, data: Path) -> None:
-        self.port, self.data = _free_port(), data
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.starts = 0
-
-    def start(self) -> None:
-        self.starts += 1
-        log = open(self.data / f"server-{self.starts}.log", "w")  # noqa: SIM115 (the process's life)
-        env = {**os.environ, "APU_SERVO_DATA_DIR": str(self.data), "PYTHONPATH": str(ROOT)}
-        env.pop("APU_SERVO_VISER_PORT", None)  # a free loopback port, as a user's serve gets
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--port", str(self.port), "--log-level", "warning"],
-            cwd=ROOT,
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-        )
-        deadline = time.monotonic() + 180
-        while True:
-            health = self.url + "/api/health"
-            with contextlib.suppress(OSError), urllib.request.urlopen(health, timeout=5) as r:
-                if r.status == 200:
-                    return
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                log_text = (self.data / f"server-{self.starts}.log").read_text()
-                pytest.fail("the server did not start:\n" + log_text)
-            time.sleep(0.2)
-
-    def stop(self) -> None:
-        if self.proc is None:
-            return
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
-        self.proc = None
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    if not CHROMIUM.exists():
-        _unavailable(f"{CHROMIUM} is missing (apt-get install -y chromium)")
-    s = Server(tmp_path_factory.mktemp("fixes"))
-    s.start()
-    try:
-        yield s
-    finally:
-        s.stop()
-
-
-@pytest.fixture(scope="module")
-def browser(server: Server) -> Iterator[Any]:
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _unavailable("the playwright package is not installed (pip install playwright)")
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROME_ARGS)
-        yield b
-        b.close()
 
 
 def _open(browser: Any, server: Server, width: int, height: int, query: str = "") -> Any:
-    ctx = browser.new_context(viewport={"width": width, "height": height})
-    pg = ctx.new_page()
-    pg.errors = []  # type: ignore[attr-defined]
-    pg.on("pageerror", lambda e: pg.errors.append(str(e)))  # type: ignore[attr-defined]
-    pg.set_default_timeout(LONG)
-    pg.goto(server.url + "/" + query)
+    pg = open_page(browser, server.url + "/" + query, width, height)
     pg.wait_for_function("document.body.dataset.ready === '1' && window.S && S.run && !S.busy")
     return pg
 
@@ -424,11 +318,9 @@ def test_the_scene_comes_back_after_a_server_restart(page: Any, server: Server) 
     _wait_run_after(page, n)
     _scene_connected(page)
     # the plate is drawn again (the first pixels follow a one-time shader compile)
-    from api_tests.test_browser_dashboard import _dismiss_notice, _scene_drawn, _scene_pixels
-
     deadline = time.monotonic() + 180
-    while not _scene_drawn(_scene_pixels(page)):
+    while not scene_drawn(scene_pixels(page)):
         assert time.monotonic() < deadline, "the scene connected again but draws nothing"
-        _dismiss_notice(page)
+        dismiss_notice(page)
         page.wait_for_timeout(1000)
     page.screenshot(path=str(ARTIFACTS / "fixes-after-restart.png"))
