@@ -51,6 +51,7 @@ OPEN = {
     ("POST", "/api/login"),
     ("POST", "/api/logout"),
     ("DELETE", "/api/presentations/{code}"),  # the presenter's own token ends it
+    ("POST", "/api/presentations/{code}/join"),  # the join code admits (test_presenter_follower)
 }
 
 

@@ -23,7 +23,9 @@ Routes added here:
 
 With a token set (:mod:`server.auth`) the page and its assets and viser's page stay open (static
 files: the login form must show), while the three websockets need the login cookie (or a Bearer
-header) and are refused before the upgrade without it.
+header) and are refused before the upgrade without it. The scene's two (``/viser`` and
+``/dashboard/scene``) take a running presentation's follower cookie too: a trainee's page shows
+its own scene of the runs it may load, and a scene runs nothing.
 
 How a page and its viser client are linked: the page picks a random session id, puts it in the
 iframe's address (``/viser/?session=<id>``) and in a cookie ``apu_scene`` scoped to ``/viser``; the
@@ -92,7 +94,9 @@ def _asset_path(path: str) -> Path:
 
 def _may_upgrade(ws: WebSocket, settings: Settings) -> bool:
     """The Origin check and the credential check (:mod:`server.auth`) of the page's websockets."""
-    return origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings) and authenticated(ws)
+    return origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings) and authenticated(
+        ws, follower=True
+    )
 
 
 def run_cache(app: Any) -> RunCache | None:

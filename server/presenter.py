@@ -23,6 +23,13 @@ Messages (JSON text) of ``WS /api/presentations/{code}``::
     server    -> {"type": "error", "detail": [...]}       a typed error; the session goes on
 
 A follower cannot drive: a state or question from a follower is answered with an error.
+
+What a follower's page may load with the code alone (a server token set, :mod:`server.auth`): the
+room records, from each presenter state, the runs its page state shows (``state.page.state.run``
+and ``state.page.state.kept[].request``, the page-state schema's requests) and the lesson it is at
+(``state.lesson.id``), the newest :data:`MAX_SHOWN` of each, *before* relaying the state. The
+follower's cookie admits exactly those runs and lessons (the page re-runs a state's requests, as a
+share link does): the presenter's state carries what a follower needs, and nothing else.
 """
 
 from __future__ import annotations
@@ -31,7 +38,10 @@ import asyncio
 import contextlib
 import json
 import secrets
+import threading
 import time
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,6 +55,8 @@ MAX_PRESENTATIONS = 20
 MAX_FOLLOWERS = 200
 MAX_STATE_BYTES = 64_000
 TTL = 8 * 3600.0  # s, a presentation's longest life
+MAX_SHOWN = 64  # the presenter's recent runs (and lessons) a follower may load: a follower's page
+# applies states in order, so it may still run one that the presenter has moved past
 ENDED = json.dumps({"type": "ended"})
 
 
@@ -90,6 +102,45 @@ class Presentation:
     question: dict[str, Any] | None = None
     answers: dict[int, int] = field(default_factory=dict)  # id(follower) -> choice, no names
     ended: bool = False
+    # the presenter's recent runs (request JSON -> request) and lesson ids, newest last
+    shown: OrderedDict[str, dict[str, Any]] = field(default_factory=OrderedDict)
+    lessons: OrderedDict[str, None] = field(default_factory=OrderedDict)
+    _runs: dict[str, str | None] = field(default_factory=dict)  # shown request -> its run reference
+    _lock: threading.Lock = field(default_factory=threading.Lock)  # the routes' threads read shown
+
+    @property
+    def left(self) -> float:
+        """Seconds until the presentation expires by itself (:data:`TTL`)."""
+        return max(0.0, self.created + TTL - time.monotonic())
+
+    def note(self, state: dict[str, Any]) -> None:
+        """Record what a presenter state shows: the runs and the lesson its followers may load."""
+        page = state.get("page")
+        inner = page.get("state") if isinstance(page, dict) else None
+        if isinstance(inner, dict):
+            kept = inner.get("kept")
+            requests = [inner.get("run")]
+            if isinstance(kept, list):
+                requests += [k.get("request") for k in kept if isinstance(k, dict)]
+            with self._lock:
+                for req in requests:
+                    if isinstance(req, dict):
+                        _remember(self.shown, json.dumps(req, sort_keys=True), req)
+        lesson = state.get("lesson")
+        if isinstance(lesson, dict) and isinstance(lesson.get("id"), str):
+            with self._lock:
+                _remember(self.lessons, lesson["id"], None)
+
+    def shown_runs(self, run_of: Callable[[dict[str, Any]], str | None]) -> set[str]:
+        """The references of the shown runs: ``run_of(request)`` of each (None: it does not
+        validate), worked out once per request."""
+        with self._lock:
+            for text in [t for t in self._runs if t not in self.shown]:
+                del self._runs[text]
+            for text, req in self.shown.items():
+                if text not in self._runs:
+                    self._runs[text] = run_of(req)
+            return {r for r in self._runs.values() if r is not None}
 
     def tally(self) -> str:
         q = self.question or {"id": None, "choices": 0}
@@ -100,6 +151,13 @@ class Presentation:
         return json.dumps(
             {"type": "tally", "id": q["id"], "counts": counts, "followers": len(self.followers)}
         )
+
+
+def _remember(seen: OrderedDict[str, Any], key: str, value: Any) -> None:
+    seen[key] = value
+    seen.move_to_end(key)
+    while len(seen) > MAX_SHOWN:
+        seen.popitem(last=False)
 
 
 class Rooms:
@@ -142,6 +200,14 @@ class Rooms:
         return token is not None and secrets.compare_digest(token.encode(), room.token.encode())
 
 
+def rooms_of(app: Any) -> Rooms:
+    """The app's presentations (made on first use)."""
+    rooms = getattr(app.state, "presentations", None)
+    if rooms is None:
+        rooms = app.state.presentations = Rooms(app.state.settings.max_presentations)
+    return rooms
+
+
 async def _frames(ws: WebSocket) -> Any:
     """The JSON messages of a socket; a bad frame gets a typed error and is skipped."""
     while True:
@@ -171,6 +237,7 @@ async def _present(rooms: Rooms, room: Presentation, ws: WebSocket) -> None:
         kind = msg.get("type")
         if kind == "state" and isinstance(msg.get("state"), dict):
             room.seq += 1
+            room.note(msg["state"])  # before the followers get it: they may load what it shows
             room.state = json.dumps({"type": "state", "state": msg["state"], "seq": room.seq})
             for f in list(room.followers):
                 f.post(room.state, latest_only=True)

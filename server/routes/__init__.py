@@ -9,8 +9,9 @@ does every websocket of ``SOCKETS``, which checks it itself before the upgrade
 from .. import auth
 from . import fmu, health, jobs, lessons, linearize, live, params, presenter, simulate, static, tune
 
-# presenter: its websocket room admits by the join code or the presenter's token (a trainee
-# needs no server token); starting a presentation needs the server's credential (require_auth)
+# presenter: its websocket room and its join route admit by the join code or the presenter's
+# token (a trainee needs no server token; the join sets the follower cookie that server.auth
+# admits to a follower page's reads); starting a presentation needs the server's credential
 OPEN = [health.router, auth.router, presenter.router]
 GUARDED = [
     params.router,

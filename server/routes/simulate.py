@@ -25,7 +25,9 @@ from model import ModelError, Scenario, ServoParams
 from model.system import Simulation, iter_simulation
 
 from .. import warmup
+from ..auth import presenter_shows
 from ..deps import LimiterDep, SettingsDep, get_limiter
+from ..scene import run_key
 from ..schemas import ErrorOut, SimulateOut, SimulateRequest, StreamRequest
 from ..serialize import F32_MEDIA_TYPE, f32_body, jsonable, result_mat, result_payload, series_csv
 from ..settings import Settings
@@ -66,6 +68,24 @@ def prepare(req: SimulateRequest, settings: Settings, loc: tuple[str, ...] = ("b
     out = check_output(req.output, sc, settings, loc)
     series = out.pop("series")
     return Prepared(p, sc, out, series)
+
+
+def run_of(req: SimulateRequest, settings: Settings) -> str:
+    """The reference of a request's run (:func:`server.scene.run_key` of its parameters and
+    scenario, before the first start's choice of solver path): equal for equal runs, however
+    their values are spelled."""
+    params = build_params(req.preset, req.params, ("body",))
+    return run_key(params, build_scenario(req.scenario, settings, ("body",)))
+
+
+def _shown_run(settings: Settings) -> Any:
+    def of(body: dict[str, Any]) -> str | None:
+        try:
+            return run_of(SimulateRequest.model_validate(body), settings)
+        except Exception:  # a request the presenter's page sent that does not validate runs nowhere
+            return None
+
+    return of
 
 
 def _columns(chunk: dict[str, Any], names: list[str] | None) -> dict[str, Any]:
@@ -117,6 +137,8 @@ def simulate_route(
     slider moves. The JSON's
     ``run`` is the reference of the run in the server's run cache, which the 3D scene shows."""
     prep = prepare(req, settings)
+    # a follower's join code runs only the presenter's runs (server.auth, server.presenter)
+    presenter_shows(request, lambda: run_of(req, settings), _shown_run(settings))
     with limiter.run():
         r = Simulation(prep.params, prep.scenario, **prep.grid).result()
     if format == "json":
