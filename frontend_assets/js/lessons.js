@@ -64,7 +64,8 @@ function injectLive() {
   S.liveFaults = [...S.faults];
 }
 
-function showFaults(list) {
+/** The faults box (and so the next runs' faults) set to ``list``. */
+export function showFaults(list) {
   S.faults = list.map(faultText);
   if ($("#faults-text")) $("#faults-text").value = S.faults.join("\n");
 }
@@ -119,8 +120,10 @@ function ask(q) {
   box.appendChild(answer);
 }
 
-/** Play step i of the lesson ``id``: set, run or study, and show what to look at. */
-export async function lessonGo(id, i) {
+/** Play step i of the lesson ``id``: set, run or study, and show what to look at. A follower
+ * (``follow``) only shows the step: the presenter's state brings its runs (presenter.js); it runs
+ * the step's study only with ``study`` (a follower's join code runs no job, server/auth.py). */
+export async function lessonGo(id, i, { follow = false, study = true } = {}) {
   let les;
   try { les = await lesson(id); } catch (e) { say(e.message, "error"); return; }
   if (i < 0 || i >= les.steps.length) return;
@@ -139,13 +142,15 @@ export async function lessonGo(id, i) {
   delete $("#demo").dataset.done;
   await idle(); // the previous step's run, kept beside this one
   if (seq !== stepSeq) return;
-  if (st.clear_compare) clearCompare();
-  else if (st.keep && S.run) keepRun();
-  setStepParams(st);
+  if (!follow) {
+    if (st.clear_compare) clearCompare();
+    else if (st.keep && S.run) keepRun();
+    setStepParams(st);
+  }
   ask(st.question);
   document.dispatchEvent(new CustomEvent("lesson-step", { detail: { id, step: i, question: st.question } }));
-  if (st.run === "play" || st.run === "run") await runStep({ play: st.run === "play" });
-  else if (st.run === "study") { await idle(); await runStudy(st.study); }
+  if (!follow && (st.run === "play" || st.run === "run")) await runStep({ play: st.run === "play" });
+  else if (st.run === "study" && study) { await idle(); await runStudy(st.study); }
   if (seq !== stepSeq) return;
   lookAt(st.highlight);
   $("#demo").dataset.done = String(i + 1);

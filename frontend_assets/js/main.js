@@ -27,7 +27,7 @@ import { addSliders, sliderFollows, syncSliders, whatIf } from "./whatif.js";
 import { buildBatchForm, buildSignalChooser, fillDiffRuns, wireSignalTools } from "./analysis.js";
 import { applyPageState, capturePageState, linkState, loadSession, saveSession, shareUrl } from "./pagestate.js";
 import { setupLessons } from "./lessons.js";
-import { setupPresenter } from "./presenter.js";
+import { admit, joinCode, setupPresenter } from "./presenter.js";
 
 async function main() {
   for (const b of $$(".tabs button")) {
@@ -79,6 +79,10 @@ async function main() {
   window.addEventListener("resize", () => { if (!S.live) drawPlots(); });
 
   drawPlots();
+  // a trainee's join link: join first (the follower cookie, with a server token set), and wait
+  // for the presenter's state instead of a first run of the page's own
+  const joining = joinCode();
+  const admitted = joining ? await admit(joining) : null;
   try {
     S.meta = await api("/api/params", null, { method: "GET" });
   } catch (e) { say(`Cannot load the parameters: ${e.message}`, "error"); return; }
@@ -91,7 +95,8 @@ async function main() {
   setupFit();  // after the panel: the FMU link carries the preset and the parameters
   setupTools();
   scenarioChanged();
-  loadReach();  // the live slider's reachable range, from the static chain
+  // the live slider's reachable range, from the static chain (which a join code does not run)
+  if (admitted?.rights !== "view") loadReach();
   addSliders();
   buildSignalChooser();
   wireSignalTools();
@@ -102,7 +107,8 @@ async function main() {
   syncSliders();
   await setupPresenter();
   document.body.dataset.ready = "1";
-  if (state) { await applyPageState(state); syncSliders(); buildSignalChooser(); fillDiffRuns(); } else await runNow({ play: true });
+  if (joining) { /* the presenter's state runs what the page shows (presenter.js) */ }
+  else if (state) { await applyPageState(state); syncSliders(); buildSignalChooser(); fillDiffRuns(); } else await runNow({ play: true });
   const note = versionNote(q);
   if (note) say(note, "error");
 }

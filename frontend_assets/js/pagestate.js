@@ -15,6 +15,7 @@ import { applyQuery, controllerDefs, paramRows, resetController } from "./panel.
 import { drawPlots, resetZoom } from "./plots.js";
 import { download, relabel, renderTable, runNow } from "./runs.js";
 import { setTime } from "./playback.js";
+import { showFaults } from "./lessons.js";
 
 export const PAGE_STATE_VERSION = 1;
 export const PAGE_STATE_SCHEMA = "apu-servo/page-state";
@@ -95,7 +96,8 @@ export async function applyPageState(input) {
     } catch (e) { failed.push(`kept run ${i + 1}: ${e.message}`); }
   }
   S.diff = Array.isArray(view.diff) ? view.diff : null;
-  if (state.run) { resetController(); applyQuery(bodyQuery(state.run)); }
+  // the run's faults too (the panel's query has none): the re-run is the run that was captured
+  if (state.run) { resetController(); applyQuery(bodyQuery(state.run)); showFaults(state.run.scenario?.faults || []); }
   relabel();
   if (state.run) await runNow({ play: false });
   else { drawPlots(); renderTable(); }

@@ -6,6 +6,12 @@
  * lesson step and playback clock. A follower (?join=CODE) applies each state, with its controls
  * inert; "Detach" explores a copy, "Follow" comes back to the trainer's latest state. A lesson's
  * question is answered by the trainees; the trainer sees how many chose what, no names.
+ *
+ * A trainee's page joins first (admit: POST /api/presentations/{code}/join), before it loads
+ * anything: with a server token set, that sets the follower cookie, which admits the page's reads
+ * and only the presenter's own lessons and runs (server/auth.py). So the follower renders from the
+ * presenter's state: it re-runs the state's runs (the page state carries their requests) and shows
+ * the lesson's step without running it; a study step's curves only where the join gave "all" rights.
  */
 import { $, S } from "./state.js";
 import { api, say } from "./api.js";
@@ -14,7 +20,7 @@ import { setPlaying, setTime } from "./playback.js";
 
 const RATE_MS = 1000 / 30;
 let pageState = null; // pagestate.js, where the page has it
-const P = { ws: null, code: null, token: null, role: null, following: true, latest: null, last: "", timer: null, applied: "", pending: null, applying: null };
+const P = { ws: null, code: null, token: null, role: null, rights: "all", following: true, latest: null, last: "", timer: null, applied: "", pending: null, applying: null };
 
 async function loadPageState() {
   if (pageState !== null) return pageState;
@@ -53,7 +59,8 @@ async function applyOne(st) {
     }
   }
   const les = st.lesson;
-  if (les && (les.id !== S.lessonId || les.step !== S.demo)) await lessonGo(les.id, les.step);
+  // the step's caption and question; its runs come with the page state (a study, where allowed)
+  if (les && (les.id !== S.lessonId || les.step !== S.demo)) await lessonGo(les.id, les.step, { follow: true, study: P.rights === "all" });
   if (S.run) { setPlaying(false); setTime(st.t); if (st.playing) setPlaying(true); }
 }
 
@@ -143,6 +150,22 @@ export async function join(code) {
   setFollowing(true);
 }
 
+/** The join code of this page's address (?join=CODE), or null. */
+export function joinCode() {
+  const code = new URLSearchParams(location.search).get("join");
+  return code ? code.trim().toUpperCase() : null;
+}
+
+/** Join presentation ``code`` before the page loads anything: with a server token set, the answer
+ * sets the follower cookie that admits a follower page's reads. A wrong or ended code is said. */
+export async function admit(code) {
+  try {
+    const r = await api(`/api/presentations/${encodeURIComponent(code)}/join`, null);
+    P.rights = r.rights;
+    return r;
+  } catch (e) { say(`Cannot join the presentation ${code}: ${e.message}`, "error"); return null; }
+}
+
 /** The presenter controls in the demo card's lesson bar, and ?join=CODE on load. */
 export async function setupPresenter() {
   const bar = $(".lesson-bar");
@@ -158,6 +181,6 @@ export async function setupPresenter() {
     const t = document.createElement("p"); t.id = "presenter-tally"; t.className = "hint"; t.hidden = true;
     $("#demo").appendChild(t);
   }
-  const code = new URLSearchParams(location.search).get("join");
-  if (code) { $("#demo").hidden = false; await join(code.toUpperCase()); }
+  const code = joinCode();
+  if (code) { $("#demo").hidden = false; await join(code); }
 }
