@@ -196,14 +196,16 @@ def follower_room(conn: HTTPConnection) -> Presentation | None:
 
 
 def check_code(conn: HTTPConnection, code: str) -> Presentation:
-    """The running presentation of join ``code``: 429 while the client is locked out, and a wrong
-    or ended code is a failed attempt (as a wrong token is) and a 403."""
+    """The running presentation of join ``code``, else a 403. With a token set, a wrong or ended
+    code is a failed attempt (as a wrong token is), and a locked-out client is a 429."""
     auth = get_auth(conn)
     client = client_of(conn)
-    auth.check_not_locked(client)
+    if auth.on:
+        auth.check_not_locked(client)
     room = rooms_of(conn.app).get(code)
     if room is None:
-        auth.failed(client)
+        if auth.on:
+            auth.failed(client)
         raise forbidden(
             ["path", "code"],
             f"join code {code!r}: no presentation with this code is running (a wrong code, or the "

@@ -55,8 +55,8 @@ def join_route(code: str, request: Request) -> JSONResponse:
     the reads the follower's page makes and only the presenter's own lessons and runs, never a job,
     a stream, a tune or a live session, and it stops with the presentation. ``rights`` is ``view``
     (the cookie's scope) or ``all`` (no token set, or the client holds the server's credential).
-    A wrong or ended code is a 403 and counts as a failed attempt, as a wrong token does (429 past
-    the limit)."""
+    A wrong or ended code is a 403; with a token set it counts as a failed attempt, as a wrong
+    token does (429 past the limit)."""
     room = check_code(request, code)
     auth = get_auth(request)
     rights = "all" if not auth.on or holds_credential(request) else "view"
@@ -93,20 +93,21 @@ async def room_route(
 ) -> None:
     """The room: the presenter (with ``token``) sends states and questions, followers receive
     them and answer (see :mod:`server.presenter` for the messages). The code admits (a trainee
-    needs no server token); a wrong or ended one counts as a failed attempt, and a client past the
-    limit is refused before the upgrade."""
+    needs no server token); with a token set, a wrong or ended one counts as a failed attempt, and
+    a client past the limit is refused before the upgrade."""
     settings = ws.app.state.settings
     if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), settings):
         await ws.close(code=1008, reason="origin not allowed")
         return
     auth, client = get_auth(ws), client_of(ws)
-    try:
-        auth.check_not_locked(client)
-    except Overloaded:
-        await ws.close(code=1008, reason="too many wrong join codes or tokens from this client")
-        return
     rooms = rooms_of(ws.app)
-    if rooms.get(code) is None:
-        auth.failed(client)
+    if auth.on:  # as for wrong tokens: without a token set, nothing is counted
+        try:
+            auth.check_not_locked(client)
+        except Overloaded:
+            await ws.close(code=1008, reason="too many wrong join codes or tokens from this client")
+            return
+        if rooms.get(code) is None:
+            auth.failed(client)
     await ws.accept()
     await serve(rooms, ws, code, token)
