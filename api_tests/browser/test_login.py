@@ -101,3 +101,49 @@ def test_the_page_logs_in_and_then_works(browser: Any, guarded_url: str) -> None
     refused = [(s, u) for s, u in after if s == 401]
     assert not refused, refused
     assert not errors, errors
+
+
+def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
+    browser: Any, guarded_url: str
+) -> None:
+    """The trainer logs in and presents; a trainee's browser with no token and no login cookie
+    opens the join link: no login form, the trainer's run on screen, the panel read-only."""
+    trainer_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+    trainee_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+    try:
+        r = trainer_ctx.request.post(guarded_url + "/api/login", data={"token": TOKEN})
+        assert r.ok, r.text()
+        trainer = trainer_ctx.new_page()
+        trainer.set_default_timeout(120_000)
+        trainer.goto(guarded_url + "/?preset=paper&kind=angle_step&target=70&t_end=2&p.d1=0.8")
+        trainer.wait_for_function("S.runCount >= 1 && !S.busy")
+        trainer.click("#demo-start")
+        trainer.click("#presenter-start")
+        trainer.wait_for_selector("#presenter-status[data-code]")
+        code = trainer.get_attribute("#presenter-status", "data-code")
+
+        trainee = trainee_ctx.new_page()
+        trainee.set_default_timeout(120_000)
+        errors: list[str] = []
+        trainee.on("pageerror", lambda e: errors.append(str(e)))
+        statuses: list[tuple[int, str]] = []
+        trainee.on("response", lambda resp: statuses.append((resp.status, resp.url)))
+        trainee.goto(guarded_url + f"/?join={code}")
+        trainee.wait_for_selector("body[data-ready='1']")
+        trainee.wait_for_function(
+            "S.run && S.run.params.d1 > 0.79e-3 && S.run.params.d1 < 0.81e-3 && !S.busy"
+        )
+        assert trainee.locator("#login").is_hidden()
+        assert trainee.evaluate("document.querySelector('#panel').inert")  # read-only
+        assert "apu_auth" not in {c["name"] for c in trainee_ctx.cookies()}  # no login: the join's cookie
+        # the trainer's next run reaches the trainee
+        trainer.fill("#p-d1", "0.9")
+        trainer.dispatch_event("#p-d1", "change")
+        trainee.wait_for_function("S.run && Math.abs(S.run.params.d1 - 0.9e-3) < 1e-9 && !S.busy")
+        refused = [(s, u) for s, u in statuses if s in (401, 403)]
+        assert not refused, refused
+        assert not errors, errors
+        trainee.screenshot(path=str(ARTIFACTS / "login-follower.png"))
+    finally:
+        trainee_ctx.close()
+        trainer_ctx.close()
