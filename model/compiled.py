@@ -28,6 +28,13 @@ code) and says where the value comes from, a ServoParams field, a value derived 
 :func:`pack` fill ``P`` from the same table, and the import fails, naming the field, if
 ServoParams has a field that is neither packed nor listed in ``_NOT_PACKED`` with the reason.
 
+A gain schedule (:class:`model.scenario.Controller`, gains linear in the setpoint) costs a run
+nothing where the setpoint is the target all run (``angle_step``): :func:`pack` writes the
+schedule's gains at the target into the gain slots. Where the setpoint moves (a setpoint
+profile) :func:`pack` appends the schedule after the ``N_P`` slots, its setpoints, kp, ki and kd
+(``P[I_NSCHED]`` rows each), and :func:`command_at` reads the gains there
+(:func:`scheduled_gains`); ``P[I_NSCHED] = 0`` otherwise, and the gain slots are read as before.
+
 Everything is cached on disk (:func:`model._jit.jit`, ``njit(cache=True)`` with the cache keyed on
 all the compiled path's sources, see :mod:`model._jit`): the first import after a change
 compiles (tens of seconds), later processes load the machine code.
@@ -271,9 +278,10 @@ I_TARGET = _T.run("target", lambda ctx: float(ctx.sc.target))
 I_CURRENT = _T.run("current", lambda ctx: _nan_if_none(ctx.sc.current))
 I_I0 = _T.run("initial_current", lambda ctx: float(ctx.sc.initial_current))
 I_TSTEP = _T.run("t_step", lambda ctx: float(ctx.sc.t_step))
-I_KP = _T.run("controller.kp", lambda ctx: float(ctx.sc.controller.kp))
-I_KI = _T.run("controller.ki", lambda ctx: float(ctx.sc.controller.ki))
-I_KD = _T.run("controller.kd", lambda ctx: float(ctx.sc.controller.kd))
+I_KP = _T.run("controller.kp", lambda ctx: _gain_slot(ctx, 0))
+I_KI = _T.run("controller.ki", lambda ctx: _gain_slot(ctx, 1))
+I_KD = _T.run("controller.kd", lambda ctx: _gain_slot(ctx, 2))
+I_NSCHED = _T.run("controller.schedule rows", lambda ctx: float(_tail_rows(ctx)))  # P's tail (pack)
 I_FF = _T.run("controller.feedforward", lambda ctx: float(ctx.sc.controller.feedforward))
 I_IFF = _T.run("i_ff_target", lambda ctx: float(ctx.i_ff_target))  # feed-forward of the target
 I_FFC = _T.run("ff_of_target", lambda ctx: _ff_of_target(ctx))
@@ -553,6 +561,29 @@ def law_value(t, P, times, values):
 
 
 @jit(inline="always")
+def scheduled_gains(sp, P):
+    """Twin of :meth:`model.scenario.Controller.gains` over the schedule in P's tail (:func:`pack`):
+    (kp, ki, kd) linear in the setpoint between the rows, held at the end rows outside them."""
+    n = int(P[I_NSCHED])
+    o = N_P  # the setpoints, then n values of kp, of ki, of kd
+    if sp <= P[o]:
+        return P[o + n], P[o + 2 * n], P[o + 3 * n]
+    if sp >= P[o + n - 1]:
+        return P[o + 2 * n - 1], P[o + 3 * n - 1], P[o + 4 * n - 1]
+    lo = 0
+    while P[o + lo + 1] <= sp:
+        lo += 1
+    s = (sp - P[o + lo]) / (P[o + lo + 1] - P[o + lo])
+    a = o + n + lo
+    kp = P[a] + (P[a + 1] - P[a]) * s
+    a += n
+    ki = P[a] + (P[a + 1] - P[a]) * s
+    a += n
+    kd = P[a] + (P[a + 1] - P[a]) * s
+    return kp, ki, kd
+
+
+@jit(inline="always")
 def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
     (current, setpoint, integrator rate)."""
@@ -569,10 +600,14 @@ def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
         ff = P[I_FFC]  # interp(target, th_grid, iff_grid), the same for the whole run (pack)
     else:
         ff = interp(sp, th_grid, iff_grid)
-    u = ff + P[I_KP] * e + P[I_KI] * xi - P[I_KD] * v / dy_dtheta(theta, P)
+    if P[I_NSCHED] > 0.0:
+        kp, ki, kd = scheduled_gains(sp, P)
+    else:
+        kp, ki, kd = P[I_KP], P[I_KI], P[I_KD]
+    u = ff + kp * e + ki * xi - kd * v / dy_dtheta(theta, P)
     i = min(max(u, 0.0), P[I_IMAX])
     windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
-    dxi = 0.0 if (windup or P[I_KI] == 0.0) else e
+    dxi = 0.0 if (windup or ki == 0.0) else e
     return i, sp, dxi
 
 
@@ -1024,6 +1059,27 @@ def _ff_of_target(ctx: Any) -> float:
     return float(interp(float(ctx.sc.target), ctx.theta_grid, ctx.iff_grid))
 
 
+def _tail_rows(ctx: Any) -> int:
+    """The rows of the schedule :func:`pack` appends to P: those of a schedule on a setpoint that
+    moves (a closed loop without a target), else 0 (the gain slots hold the gains)."""
+    c, law = ctx.sc.controller, ctx.sc.law
+    if c.schedule is None or law.has_target or not law.closed_loop:
+        return 0
+    return len(c.schedule)
+
+
+def _gain_slot(ctx: Any, k: int) -> float:
+    """Gain k (kp, ki, kd) of the gain slots: the scalar gain; under a schedule, its gain at the
+    target (a law with a target holds the setpoint there); under a schedule in P's tail, NaN for
+    kp and kd (not read) and the largest ki for ki (whether the integrator's column is zero)."""
+    c = ctx.sc.controller
+    if c.schedule is None:
+        return float((c.kp, c.ki, c.kd)[k])
+    if not _tail_rows(ctx):
+        return float(c.gains(float(ctx.sc.target))[k])
+    return float(np.max(c.table()[2])) if k == 1 else math.nan
+
+
 def _shape_number(profile: Any) -> float:
     return 0.0 if profile is None else float(SHAPES.index(profile.shape))
 
@@ -1046,6 +1102,8 @@ def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for i, source in _T.run_slots:
         P[i] = source(ctx)
     derive_into(P)  # the derived slots that read a run slot (the held load at the target)
+    if P[I_NSCHED] > 0:
+        P = np.concatenate([P, ctx.sc.controller.table().ravel()])  # the schedule (scheduled_gains)
     pr = ctx.sc.profile
     if pr is not None and pr.shape == "table":
         return P, np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)

@@ -82,7 +82,7 @@ class Linearisation:
         closed loop around the plant's unstable pole: :func:`model.stability.loop_margins`."""
         from .stability import loop_margins
 
-        c = Controller() if controller is None else controller
+        c = Controller() if controller is None else controller.at(self.theta)  # a schedule's gains here
         return loop_margins(self.A, self.B, self.C[self.outputs.index("theta")], c, w)
 
     def to_dict(self) -> dict[str, Any]:

@@ -24,6 +24,8 @@ The presets:
 from __future__ import annotations
 
 import math
+import types
+import typing
 from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
@@ -578,11 +580,21 @@ PRESET_DESCRIPTIONS: dict[str, str] = {
 }
 
 
+def _is_table(ann: Any) -> bool:
+    origin = typing.get_origin(ann)
+    if origin in (typing.Union, types.UnionType):
+        return any(_is_table(a) for a in typing.get_args(ann))
+    return origin is list
+
+
 def parameter_table(model: type[BaseModel] = ServoParams) -> list[dict[str, Any]]:
-    """Every field with its default (SI and display), units, range and description."""
+    """Every field with its default (SI and display), units, range and description. A field that
+    holds a table (a list: the controller's gain schedule) has no row: it is not one value."""
     rows = []
     defaults = model()
     for name, f in model.model_fields.items():
+        if _is_table(f.annotation):
+            continue
         meta = field_meta(model, name)
         value = getattr(defaults, name)
         row: dict[str, Any] = {"name": name, "default": value, "description": f.description}

@@ -19,12 +19,13 @@ from __future__ import annotations
 import math
 from typing import Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+import numpy as np
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from .faults import FAULT_KINDS, Fault, check_faults
 from .inputs import Change, check_changes
 from .kinds import Law, ProfileOf, ProfileShape, ScenarioKind, law_for, required_fields
-from .params import DEG, ServoParams, _Physical, _q, _range_text, field_meta
+from .params import DEG, ServoParams, _Physical, _q, _range_text, error_line, field_meta
 from .units import UnitError, to_si
 
 SolverMethod = Literal["Rodas4", "LSODA", "Radau", "BDF", "RK45", "DOP853"]
@@ -46,27 +47,122 @@ _PROFILE_UNITS: dict[str, tuple[str, tuple[float, float], str, tuple[float, str]
 }
 
 
-class Controller(_Physical):
-    """PID gains on the plate angle error (SI: A/rad, A/(rad s), A s/rad) and the feed-forward."""
+# the gains' SI unit, display unit and range: one home for the scalar gains and a schedule's rows
+_GAINS: dict[str, tuple[str, str, float, float]] = {
+    "kp": ("A/rad", "mA/deg", 0.0, 100.0),
+    "ki": ("A/(rad*s)", "mA/(deg*s)", 0.0, 1000.0),
+    "kd": ("A*s/rad", "mA*s/deg", 0.0, 10.0),
+}
+GAIN_NAMES = tuple(_GAINS)
+SCHEDULE_ROWS = (2, 64)  # a gain schedule's least and largest number of rows
 
-    kp: float = _q(2e-3 / DEG, "A/rad", "mA/deg", 0.0, 100.0, "Proportional gain (default 2 mA/deg).")
-    ki: float = _q(
-        0.0,
-        "A/(rad*s)",
-        "mA/(deg*s)",
-        0.0,
-        1000.0,
-        "Integral gain (default 0: PD). The integrator is clamped while the current saturates.",
+
+def _gain(name: str, default: Any, description: str) -> Any:
+    unit, display, lo, hi = _GAINS[name]
+    return _q(default, unit, display, lo, hi, description)
+
+
+class GainRow(_Physical):
+    """One row of a gain schedule: the gains (SI, or strings with units) that act at a setpoint."""
+
+    setpoint: float = _q(..., "rad", "deg", 0.0, math.pi / 2, "The setpoint of this row (rad or '60 deg').")
+    kp: float = _gain("kp", 0.0, "Proportional gain at the setpoint.")
+    ki: float = _gain("ki", 0.0, "Integral gain at the setpoint (default 0).")
+    kd: float = _gain("kd", 0.0, "Derivative gain at the setpoint.")
+
+
+class Controller(_Physical):
+    """PID gains on the plate angle error (SI: A/rad, A/(rad s), A s/rad) and the feed-forward.
+
+    Gain schedule. With ``schedule`` (rows of setpoint, kp, ki, kd; at least 2, setpoints strictly
+    increasing) the gains at any moment are those of the schedule, linear in the *current
+    setpoint* between its rows and held at the end rows outside them; the scalar ``kp``, ``ki``,
+    ``kd`` are then ignored. The schedule is on the setpoint, not on the measured angle: the gains
+    change only when the setpoint does, so the loop stays linear (time-invariant gains) between
+    setpoint changes, and a step's gains are those tuned for its target (:func:`model.tune.schedule`).
+    The integral term is ``ki(setpoint) * xi``: a ramp of the setpoint scales the integral already
+    gathered. The schedule is fixed for the run (a run's changes, :mod:`model.inputs`, do not
+    reach the controller). :meth:`gains` is the one rule both solver paths follow.
+    """
+
+    kp: float = _gain("kp", 2e-3 / DEG, "Proportional gain (default 2 mA/deg).")
+    ki: float = _gain(
+        "ki", 0.0, "Integral gain (default 0: PD). The integrator is clamped while the current saturates."
     )
-    kd: float = _q(
-        0.115e-3 / DEG,
-        "A*s/rad",
-        "mA*s/deg",
-        0.0,
-        10.0,
-        "Derivative gain on the measured angle (default 0.115 mA/(deg/s)).",
+    kd: float = _gain(
+        "kd", 0.115e-3 / DEG, "Derivative gain on the measured angle (default 0.115 mA/(deg/s))."
     )
     feedforward: bool = Field(True, description="Add the static feed-forward current of the setpoint.")
+    schedule: list[GainRow] | None = Field(
+        None,
+        description="A gain schedule: rows {setpoint, kp, ki, kd} (SI or strings with units), "
+        f"{SCHEDULE_ROWS[0]} .. {SCHEDULE_ROWS[1]} rows, setpoints strictly increasing. The gains are "
+        "linear in the current setpoint between the rows and held at the end rows outside them; "
+        "kp, ki and kd are then ignored. None (default): the scalar gains.",
+    )
+
+    @field_validator("schedule", mode="before")
+    @classmethod
+    def _rows(cls, v: Any) -> Any:
+        """Each row read on its own, so that an error names the row: ``schedule[1].kp = ...``."""
+        if v is None:
+            return v
+        if not isinstance(v, (list, tuple)):
+            raise ValueError(f"schedule = {_short(v)} is not a list of rows {{setpoint, kp, ki, kd}}")
+        lo, hi = SCHEDULE_ROWS
+        if not lo <= len(v) <= hi:
+            raise ValueError(
+                f"schedule has {len(v)} row{'s' * (len(v) != 1)}; allowed range {lo} .. {hi} rows "
+                "(setpoint, kp, ki, kd)"
+            )
+        rows = []
+        for j, row in enumerate(v):
+            if isinstance(row, GainRow):
+                rows.append(row)
+                continue
+            if not isinstance(row, dict):
+                raise ValueError(f"schedule[{j}] = {_short(row)} is not a row {{setpoint, kp, ki, kd}}")
+            try:
+                rows.append(GainRow.model_validate(row))
+            except ValidationError as exc:
+                raise ValueError(f"schedule[{j}].{error_line(exc)}") from None
+        for j in range(1, len(rows)):
+            a, b = rows[j - 1].setpoint, rows[j].setpoint
+            if not b > a:
+                raise ValueError(
+                    f"schedule[{j}].setpoint = {b / DEG:g} deg is not above schedule[{j - 1}].setpoint "
+                    f"= {a / DEG:g} deg: the setpoints must increase strictly (allowed range 0 .. 90 deg)"
+                )
+        return rows
+
+    def table(self) -> np.ndarray:
+        """The schedule as an array of shape (4, n): setpoints, kp, ki, kd (SI)."""
+        assert self.schedule is not None
+        return np.array([[getattr(r, k) for r in self.schedule] for k in ("setpoint", *GAIN_NAMES)])
+
+    def gains(self, setpoint: Any) -> tuple[Any, Any, Any]:
+        """(kp, ki, kd) at the setpoint(s): the scalar gains, or the schedule's (see the class).
+
+        >>> c = Controller(schedule=[{"setpoint": "40 deg", "kp": 1.0}, {"setpoint": "80 deg", "kp": 3.0}])
+        >>> [float(c.gains(th * DEG)[0]) for th in (20, 60, 90)]
+        [1.0, 2.0, 3.0]
+        """
+        if self.schedule is None:
+            return self.kp, self.ki, self.kd
+        sp, kp, ki, kd = self.table()
+        return np.interp(setpoint, sp, kp), np.interp(setpoint, sp, ki), np.interp(setpoint, sp, kd)
+
+    def at(self, setpoint: float) -> Controller:
+        """The controller with the scalar gains in effect at one setpoint (rad) and no schedule."""
+        if self.schedule is None:
+            return self
+        kp, ki, kd = (float(g) for g in self.gains(float(setpoint)))
+        return self.model_copy(update={"kp": kp, "ki": ki, "kd": kd, "schedule": None})
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 class Solver(_Physical):

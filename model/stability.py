@@ -183,8 +183,8 @@ def map_cases(
         try:
             p = apply_case(base_p, params_case, hold)
             row.update({"d2": p.d2, "n": p.n} if "n" in hold else {})
-            if gains:
-                ctrl = Controller(**{**sc.controller.model_dump(), **gains})
+            if gains:  # a case's gains replace a gain schedule (the scalar gains act)
+                ctrl = Controller(**{**sc.controller.model_dump(), "schedule": None, **gains})
                 s = sc.model_copy(update={"controller": ctrl})
             r = simulate(p, s)
             row.update(ok=True, error=None, **_class_of(r))

@@ -325,10 +325,11 @@ def _pid(sp: Any, x: Any, ctx: Context) -> tuple[Any, Any]:
     theta = ctx.theta(y)
     e = sp - (theta + ctx.fault.sensor_bias)  # the angle the sensor reports (sensor_bias)
     ff = ctx.feedforward(sp) if c.feedforward else 0.0
-    u = ff + c.kp * e + c.ki * xi - c.kd * v / dy_dtheta(theta, p)
+    kp, ki, kd = c.gains(sp)  # the scalar gains, or the schedule's at the setpoint
+    u = ff + kp * e + ki * xi - kd * v / dy_dtheta(theta, p)
     i = np.clip(u, 0.0, p.i_max)
     windup = ((u >= p.i_max) & (e > 0)) | ((u <= 0.0) & (e < 0))
-    return i, np.where(windup | (c.ki == 0.0), 0.0, e)
+    return i, np.where(windup | (np.asarray(ki) == 0.0), 0.0, e)
 
 
 def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
@@ -338,7 +339,9 @@ def command(t: Any, x: Any, ctx: Context) -> tuple[Any, Any, Any]:
     The scenario's law (:data:`model.kinds.LAWS`) gives the setpoint and the current where it
     sets it; closed loop, elsewhere ``i = clip(i_ff(sp) + kp e + ki xi - kd dtheta/dt, 0, i_max)``,
     e = sp - theta, the integrator stopped while the current saturates in the direction of the
-    error (clamping anti-windup) and where the law sets the current.
+    error (clamping anti-windup) and where the law sets the current. The gains are the
+    controller's at the setpoint (:meth:`model.scenario.Controller.gains`: the scalar gains, or a
+    gain schedule's).
     """
     t = np.asarray(t, dtype=float)
     law = ctx.sc.law
