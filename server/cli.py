@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -99,9 +100,10 @@ def _scenario(args: argparse.Namespace) -> Any:
         v = getattr(args, name, None)
         if v is not None:
             d[name] = v
-    gains = {k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k, None) is not None}
-    if gains:
-        d["controller"] = gains
+    controller = _controller_file(args.controller) if getattr(args, "controller", None) else {}
+    controller.update({k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k, None) is not None})
+    if controller:
+        d["controller"] = controller
     if args.method:
         d["solver"] = {"method": args.method}
     if args.profile:
@@ -109,6 +111,27 @@ def _scenario(args: argparse.Namespace) -> Any:
     if getattr(args, "fault", None):
         d["faults"] = list(args.fault)  # 'kind=size@T' strings, read by model.faults
     return Scenario(**d)
+
+
+def _controller_file(path: str) -> dict[str, Any]:
+    """``--controller FILE``: a JSON object of the controller's fields (``tune --controller-out``)."""
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except (OSError, UnicodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--controller {path}: cannot read it as JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--controller {path}: expected a JSON object of the controller's fields")
+    return data
+
+
+def schedule_controller(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The controller of a tuned schedule (:func:`model.tune.schedule`'s rows): its rows with gains,
+    as ``{"schedule": [{setpoint, kp, ki, kd}, ...]}``, checked by the model (at least two rows)."""
+    from model.scenario import Controller
+
+    kept = [{k: r[k] for k in ("setpoint", "kp", "ki", "kd")} for r in rows if r.get("kp") is not None]
+    return {"schedule": Controller(schedule=kept).model_dump()["schedule"]}
 
 
 def _write(args: argparse.Namespace, text: str | bytes) -> None:
@@ -307,6 +330,8 @@ def cmd_tune(args: argparse.Namespace) -> None:
     from model.tune import parse_spec, schedule, tune
     from model.units import to_si
 
+    if args.controller_out and not args.schedule:
+        raise ValueError("--controller-out writes the gain schedule: give --schedule N too")
     p = _params(args)
     spec = parse_spec(args.spec)
     scen: dict[str, Any] = {k: v for k in ("t_end", "start") if (v := getattr(args, k)) is not None}
@@ -322,6 +347,14 @@ def cmd_tune(args: argparse.Namespace) -> None:
         out["schedule"] = schedule(
             p, reachable_setpoints(p, args.schedule), spec, form=args.form, scenario=scen
         )
+    if args.controller_out:
+        dropped = [r["setpoint"] for r in out["schedule"] if r["kp"] is None]
+        if dropped:
+            shown = ", ".join(f"{math.degrees(th):.4g} deg" for th in dropped)
+            print(f"apu-servo: the schedule leaves out {shown}: no gain settles there", file=sys.stderr)
+        ctl = schedule_controller(out["schedule"])
+        with open(args.controller_out, "w") as fh:
+            fh.write(json.dumps(ctl, indent=1) + "\n")
     _write(args, json.dumps(stamped(jsonable(out))))
 
 
@@ -473,6 +506,12 @@ def _scenario_args(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--ki", help="integral gain, e.g. '1 mA/(deg*s)'")
     sp.add_argument("--kd", help="derivative gain, e.g. '0.115 mA*s/deg'")
     sp.add_argument(
+        "--controller",
+        metavar="FILE",
+        help="the controller's fields as JSON, e.g. a gain schedule from `tune --controller-out` "
+        "(--kp, --ki, --kd override its gains)",
+    )
+    sp.add_argument(
         "--method",
         choices=get_args(SolverMethod),
         help="integrator (default Rodas4, the compiled path; the others are scipy's)",
@@ -502,6 +541,12 @@ def _tune_parser(sub: Any) -> None:
     )
     sp.add_argument("--form", choices=["pd", "pid"], default="pd")
     sp.add_argument("--schedule", type=int, metavar="N", help="also a gain schedule over N setpoints")
+    sp.add_argument(
+        "--controller-out",
+        dest="controller_out",
+        metavar="FILE",
+        help="write the schedule as a controller (JSON) that `simulate --controller FILE` runs",
+    )
     sp.add_argument("--t-end", dest="t_end", help="duration of the verifying step (s), default 3")
     sp.add_argument("--start", choices=get_args(StartKind))
     sp.add_argument("--method", choices=get_args(SolverMethod))

@@ -72,3 +72,33 @@ def test_map_writes_one_classified_row_per_case():
     assert by[(50, 5)]["class"] == "limit_cycle" and float(by[(50, 5)]["amplitude"]) > 0
     j = json.loads(cli("map", "--vary", "V=50mL,125mL", "--workers", "1", "--format", "json").stdout)
     assert [r["class"] for r in j["rows"]] == ["settles", "still_moving"]
+
+
+def test_tune_writes_a_schedule_that_simulate_runs(tmp_path):
+    """`tune --schedule N --controller-out FILE`, then `simulate --controller FILE`: the V = 125 mL
+    case settles at a setpoint between the schedule's rows, where the default gains keep moving."""
+    base = ["--set", "V=125mL", "--set", "load_model=angle_dependent"]
+    ctl = tmp_path / "controller.json"
+    out = cli("tune", *base, "--schedule", "2", "--controller-out", str(ctl))
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(ctl.read_text())["schedule"]
+    assert [r["setpoint"] for r in rows] == [r["setpoint"] for r in json.loads(out.stdout)["schedule"]]
+    assert all(set(r) == {"setpoint", "kp", "ki", "kd"} for r in rows)
+    for target in ("80deg", "89deg"):
+        run = cli("simulate", *base, "--scenario", "angle_step", "--target", target, "--controller", str(ctl))
+        assert run.returncode == 0, run.stderr
+        body = json.loads(run.stdout)
+        assert body["metrics"]["theta"]["settled"], target
+        assert body["scenario"]["controller"]["schedule"] == rows
+
+
+def test_a_bad_controller_file_is_one_line_naming_it(tmp_path, capsys):
+    bad = tmp_path / "c.json"
+    bad.write_text(json.dumps({"schedule": [{"setpoint": "50deg", "kp": 1}, {"setpoint": "40deg", "kp": 1}]}))
+    assert main(["simulate", "--scenario", "angle_step", "--controller", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "schedule[1].setpoint = 40 deg" in err
+    assert main(["simulate", "--controller", str(tmp_path / "none.json")]) == 2
+    assert "--controller" in capsys.readouterr().err
+    assert main(["tune", "--controller-out", str(tmp_path / "x.json")]) == 2
+    assert "--schedule" in capsys.readouterr().err
