@@ -105,3 +105,38 @@ def test_stability_map_422(tc: TestClient, vary: dict, loc: list, words: str) ->
     assert r.status_code == 422, r.text
     item = r.json()["detail"][0]
     assert item["loc"][: len(loc)] == loc and words in item["msg"]
+
+
+SCHEDULE = [
+    {"setpoint": "41 deg", "kp": "10.9 mA/deg", "kd": "0.0935 mA*s/deg"},
+    {"setpoint": "89 deg", "kp": "28.8 mA/deg", "kd": "4.55 mA*s/deg"},
+]
+
+
+def test_simulate_runs_a_gain_schedule(client: TestClient) -> None:
+    body = {
+        "params": {"V": "125 mL", "load_model": "angle_dependent"},
+        "scenario": {"kind": "angle_step", "target": "80 deg", "controller": {"schedule": SCHEDULE}},
+        "output": {"series": ["theta"]},
+    }
+    r = client.post("/api/simulate", json=body)
+    assert r.status_code == 200, r.text
+    assert r.json()["metrics"]["theta"]["settled"]
+    plain = client.post(
+        "/api/simulate", json={**body, "scenario": {"kind": "angle_step", "target": "80 deg"}}
+    )
+    assert not plain.json()["metrics"]["theta"]["settled"]
+
+
+def test_simulate_422_names_the_schedules_row(client: TestClient) -> None:
+    bad = [SCHEDULE[0], {**SCHEDULE[1], "kd": "2000 mA*s/deg"}]
+    r = client.post(
+        "/api/simulate", json={"scenario": {"kind": "angle_step", "controller": {"schedule": bad}}}
+    )
+    assert r.status_code == 422, r.text
+    item = r.json()["detail"][0]
+    assert item["loc"] == ["body", "scenario", "controller", "schedule"]
+    assert (
+        "schedule[1].kd = 2000 mA*s/deg" in item["msg"]
+        and "allowed range 0 .. 174.533 mA*s/deg" in item["msg"]
+    )
