@@ -108,8 +108,8 @@ def test_stability_map_422(tc: TestClient, vary: dict, loc: list, words: str) ->
 
 
 SCHEDULE = [
-    {"setpoint": "41 deg", "kp": "10.9 mA/deg", "kd": "0.0935 mA*s/deg"},
-    {"setpoint": "89 deg", "kp": "28.8 mA/deg", "kd": "4.55 mA*s/deg"},
+    {"setpoint": "41 deg", "kp": "3.33 mA/deg", "kd": "0.0285 mA*s/deg"},
+    {"setpoint": "89 deg", "kp": "8.77 mA/deg", "kd": "1.39 mA*s/deg"},
 ]
 
 
