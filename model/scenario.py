@@ -144,7 +144,7 @@ class Controller(_Physical):
         """(kp, ki, kd) at the setpoint(s): the scalar gains, or the schedule's (see the class).
 
         >>> c = Controller(schedule=[{"setpoint": "40 deg", "kp": 1.0}, {"setpoint": "80 deg", "kp": 3.0}])
-        >>> [float(c.gains(th * DEG)[0]) for th in (20, 60, 90)]
+        >>> [round(float(c.gains(th * DEG)[0]), 9) for th in (20, 60, 90)]
         [1.0, 2.0, 3.0]
         """
         if self.schedule is None:
