@@ -565,7 +565,7 @@ def scheduled_gains(sp, P):
     """Twin of :meth:`model.scenario.Controller.gains` over the schedule in P's tail (:func:`pack`):
     (kp, ki, kd) linear in the setpoint between the rows, held at the end rows outside them."""
     n = int(P[I_NSCHED])
-    o = N_P  # the setpoints, then n values of kp, of ki, of kd
+    o = P.shape[0] - 4 * n  # P's last 4 n values: the setpoints, then n values of kp, of ki, of kd
     if sp <= P[o]:
         return P[o + n], P[o + 2 * n], P[o + 3 * n]
     if sp >= P[o + n - 1]:
