@@ -107,7 +107,8 @@ def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
     browser: Any, guarded_url: str
 ) -> None:
     """The trainer logs in and presents; a trainee's browser with no token and no login cookie
-    opens the join link: no login form, the trainer's run on screen, the panel read-only."""
+    opens the join link: no login form, the trainer's run on screen, the panel read-only, and
+    the trainer's next run follows."""
     trainer_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
     trainee_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
     try:
@@ -115,7 +116,7 @@ def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
         assert r.ok, r.text()
         trainer = trainer_ctx.new_page()
         trainer.set_default_timeout(120_000)
-        trainer.goto(guarded_url + "/?preset=paper&kind=angle_step&target=70&t_end=2&p.d1=0.8")
+        trainer.goto(guarded_url + "/")
         trainer.wait_for_function("S.runCount >= 1 && !S.busy")
         trainer.click("#demo-start")
         trainer.click("#presenter-start")
@@ -130,9 +131,10 @@ def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
         trainee.on("response", lambda resp: statuses.append((resp.status, resp.url)))
         trainee.goto(guarded_url + f"/?join={code}")
         trainee.wait_for_selector("body[data-ready='1']")
-        trainee.wait_for_function(
-            "S.run && S.run.params.d1 > 0.79e-3 && S.run.params.d1 < 0.81e-3 && !S.busy"
-        )
+        # the trainer's run on screen (the demo's first step), with the trainer's parameters
+        trainer.wait_for_function("S.runCount >= 2 && !S.busy")
+        d1 = trainer.evaluate("S.run.params.d1")
+        trainee.wait_for_function(f"S.run && Math.abs(S.run.params.d1 - {d1}) < 1e-12 && !S.busy")
         assert trainee.locator("#login").is_hidden()
         assert trainee.evaluate("document.querySelector('#panel').inert")  # read-only
         assert "apu_auth" not in {c["name"] for c in trainee_ctx.cookies()}  # no login: the join's cookie
