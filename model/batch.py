@@ -14,15 +14,20 @@ the executor, :func:`pool_map` maps a function over items in order.
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
+import numpy as np
+
+from .metrics import METRIC_NAMES, REASONS
 from .params import ServoParams, error_line
-from .scenario import Scenario
+from .results import METRIC_SERIES
+from .scenario import COMPILED_METHOD, Scenario
 from .sweeps import apply_case, flat_metrics
-from .system import ModelError, simulate
+from .system import ModelError, load_compiled, simulate
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -108,6 +113,8 @@ def run_cases(
     """
     base_p = base if isinstance(base, ServoParams) else ServoParams(**base)
     sc = scenario if isinstance(scenario, Scenario) else Scenario(**scenario)
+    if sc.solver.method == COMPILED_METHOD:
+        load_compiled()
     rows = []
     for case in cases:
         row: dict[str, Any] = {**case}
@@ -122,6 +129,41 @@ def run_cases(
             row.update(ok=False, error=error_line(exc))
         rows.append(row)
     return rows
+
+
+ARRAY_COLUMNS = ("t_end", *(f"{s}.{k}" for s in METRIC_SERIES for k in METRIC_NAMES))
+
+
+def _number(column: str, value: Any) -> float:
+    if value is None:
+        return math.nan
+    return float(REASONS.index(value)) if column.endswith(".reason") else float(value)
+
+
+def run_array(
+    base: Mapping[str, Any] | ServoParams,
+    names: Sequence[str],
+    values: Any,
+    scenario: Mapping[str, Any] | Scenario,
+    hold: Sequence[str] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`run_cases` for a batch given as arrays: case k sets ``names[j]`` to
+    ``values[k, j]`` (SI). Returns ``(ok, out)``: a boolean array of the cases that ran, and
+    ``out[k, c]``, case k's value of :data:`ARRAY_COLUMNS` ``[c]`` (NaN where its row has none;
+    ``settled`` 1 or 0, a ``reason`` its index in :data:`model.metrics.REASONS`).
+
+    A task of thousands of cases pickles as one base, one scenario and one 2-D array, and its
+    answer as two arrays, not as a dict per case. The numbers are those of :func:`run_cases`.
+    """
+    block = np.asarray(values, dtype=float).reshape(-1, len(names))
+    cases = [dict(zip(names, v, strict=True)) for v in block.tolist()]
+    rows = run_cases(base, cases, scenario, hold)
+    ok = np.array([bool(r["ok"]) for r in rows], dtype=bool)
+    out = np.full((len(rows), len(ARRAY_COLUMNS)), np.nan)
+    for k, r in enumerate(rows):
+        if r["ok"]:
+            out[k] = [_number(c, r[c]) for c in ARRAY_COLUMNS]
+    return ok, out
 
 
 Batch = tuple[Mapping[str, Any], Sequence[Mapping[str, Any]], Mapping[str, Any], Sequence[str], bool]

@@ -147,6 +147,11 @@ def _scan_now(t: np.ndarray, y: np.ndarray) -> tuple:  # type: ignore[type-arg]
         return _scan.py_func(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
 
 
+def compiled_ready() -> bool:
+    """Whether this process has :func:`_scan` compiled (or loaded), so metrics take the fast pass."""
+    return bool(_scan.signatures)
+
+
 def warm_up() -> None:
     """Compile :func:`_scan` (or load it from numba's disk cache)."""
     _scan(np.array([0.0, 1.0]), np.array([0.0, 1.0]), _LEVELS, _BANDS)

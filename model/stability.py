@@ -37,8 +37,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .params import ServoParams, error_line
-from .scenario import Controller, Scenario
-from .system import ModelError, feedforward_current, simulate
+from .scenario import COMPILED_METHOD, Controller, Scenario
+from .system import ModelError, feedforward_current, load_compiled, simulate
 
 W_LIMITS = (1e-3, 1e6)  # rad/s: the Nyquist contour's frequency range (the fast pole sits near 5e3)
 CLASSES = ("settles", "limit_cycle", "saturates", "still_moving", "on_stop", "cannot_hold")
@@ -175,6 +175,8 @@ def map_cases(
 
     base_p = base if isinstance(base, ServoParams) else ServoParams(**base)
     sc = scenario if isinstance(scenario, Scenario) else Scenario(**scenario)
+    if sc.solver.method == COMPILED_METHOD:
+        load_compiled()
     rows = []
     for case in cases:
         row: dict[str, Any] = {**case}

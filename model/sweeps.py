@@ -117,9 +117,9 @@ def flat_metrics(result: Any) -> dict[str, float | None]:
     """``{"p2.settling_time_2pct": ..., ...}`` for every metric of p2, y and theta."""
     out: dict[str, float | None] = {}
     for s in METRIC_SERIES:
-        m = result.metrics[s].to_dict()
+        m = result.metrics[s]
         for k in METRIC_NAMES:
-            out[f"{s}.{k}"] = m[k]
+            out[f"{s}.{k}"] = getattr(m, k)
     return out
 
 

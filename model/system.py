@@ -68,6 +68,7 @@ from .hybrid import (
 )
 from .inputs import SCENARIO_INPUTS, Change, Schedule, schedule
 from .linkage import check_assembly, dy_dtheta, y_of_theta
+from .memo import by_reads
 from .metrics import StepMetrics, judge, step_metrics
 from .params import ServoParams, error_line
 from .results import METRIC_SERIES, SimResult, with_derived
@@ -215,7 +216,7 @@ def _static_p(x1: float, p: ServoParams, fast: bool) -> float:
     milliseconds) once it is in this process, else the reference. A server serves the reference
     path while the compiled one compiles elsewhere: nothing of it must wait for a compile."""
     if fast:
-        return float(compiled.static_pressure(x1, compiled.pack_params(p)))
+        return float(compiled.static_pressure(x1, compiled._pack_params_cached(p)))
     return float(static_pressure(x1, p))
 
 
@@ -224,29 +225,47 @@ def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, 
     and the static friction.
 
     They depend on the parameters only, so they are cached (ServoParams is frozen): a repeated
-    or interactive run with the same parameters skips them. The arrays are read-only.
+    or interactive run with the same parameters skips them. The part that depends on the
+    mechanics alone (:func:`_linkage_tables`) is cached on the fields it reads, so a study that
+    changes the supply, the temperature or the orifices builds only the flow part again. The
+    arrays are read-only.
     """
     return _tables_of(p, _compiled_ready())
 
 
-@lru_cache(maxsize=256)
-def _tables_of(p: ServoParams, fast: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+@by_reads(maxsize=256)
+def _linkage_tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The opening grid, the stroke and the holding pressure at each opening, and the stroke's
+    end: the mechanics' part of :func:`_tables` (checks that the linkage assembles)."""
     check_assembly(p)
     theta_grid = np.linspace(0.0, p.theta_max, _N_TABLE)
     y_grid = np.asarray(y_of_theta(theta_grid, p))
-    raw = feedforward_current(theta_grid, p)
+    ph = np.asarray(holding_pressure(theta_grid, p))
+    for a in (theta_grid, y_grid, ph):
+        a.flags.writeable = False
+    return theta_grid, y_grid, ph, p.stroke_eff
+
+
+@lru_cache(maxsize=256)
+def _tables_of(p: ServoParams, fast: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+    theta_grid, y_grid, ph, stroke = _linkage_tables(p)
+    raw = current_for_gap(gap_for_pressure(ph, p), p)  # feedforward_current over the grid
     # out of reach below (the nozzle cannot vent enough: 0 mA) or above (i_max)
-    ph = holding_pressure(theta_grid, p)
     p_lo = _static_p(float(gap(0.0, p)), p, fast)
     iff = np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
-    for a in (theta_grid, y_grid, iff):
-        a.flags.writeable = False
-    return theta_grid, y_grid, iff, p_lo, p.stroke_eff, float(static_friction(p))
+    iff.flags.writeable = False
+    return theta_grid, y_grid, iff, p_lo, stroke, float(static_friction(p))
+
+
+@by_reads(maxsize=1024)
+def _holding_at(p: ServoParams, theta: float) -> float:
+    return float(holding_pressure(theta, p))
 
 
 @lru_cache(maxsize=1024)
 def _ff_target(p: ServoParams, target: float) -> float:
-    return float(feedforward_current(target, p))
+    # feedforward_current(target, p), with the holding pressure cached on the mechanics
+    return float(current_for_gap(gap_for_pressure(_holding_at(p, target), p), p))
 
 
 def make_context(p: ServoParams, sc: Scenario) -> Context:
@@ -861,6 +880,20 @@ def warm_up() -> None:
     compiled.static_pressure(float(gap(0.0, p)), compiled.pack_params(p))
     metrics_warm_up()
     simulate(p, Scenario(kind="angle_step", t_end=0.05))
+
+
+def load_compiled() -> None:
+    """:func:`warm_up`, once per process, for a worker about to run a batch on the compiled path.
+
+    Until a process has them, the tables' static pressure and the metrics' scan run their Python
+    forms (so that nothing on a server waits for a compile), at tens of milliseconds a case; a
+    batch worker (a pool's process, a Dask worker) that never called :func:`warm_up` would run
+    every case that way. The twins give the same numbers.
+    """
+    from .metrics import compiled_ready
+
+    if not (_compiled_ready() and compiled_ready()):
+        warm_up()
 
 
 def series_of(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:

@@ -127,3 +127,80 @@ def test_a_case_still_moving_is_extended_until_it_settles():
     assert slow["t_end"] == 6.0 and slow["theta.settled"] and slow["p2.settled"]
     assert slow["p2.settling_time_2pct"] == pytest.approx(2.524, abs=0.005)
     assert quick["t_end"] == 3.0 and quick["p2.settling_time_2pct"] == pytest.approx(0.632, abs=0.005)
+
+
+def _fresh_tables():
+    """Empty every table cache, so that the next run builds its tables from nothing."""
+    from model import system
+
+    for f in (system._tables_of, system._linkage_tables, system._ff_target, system._holding_at):
+        f.cache_clear()
+
+
+def test_a_batch_gives_the_rows_of_each_case_run_alone():
+    """A batch reuses the mechanics' tables across cases that change only the flow (a Monte
+    Carlo of p1, T2, d1) or V and d1 with n held (a map): every row equals, bit for bit, the row
+    of that case run alone with every table built afresh."""
+    from model.batch import run_cases
+
+    sc = Scenario(kind="angle_step", target="80 deg", t_end=1.0)
+    tol = {
+        "p1": {"dist": "uniform", "half_width": "10 kPa"},
+        "T2": {"dist": "normal", "sigma": "5 K"},
+        "d1": {"dist": "uniform", "half_width": "0.02 mm"},
+    }
+    for cases, hold in (
+        (monte_carlo_cases(P, tol, 6, seed=3), ()),
+        (grid_cases({"V": ["25 mL", "125 mL"], "d1": ["0.75 mm", "1.25 mm"]}), ("n",)),
+    ):
+        alone = []
+        for c in cases:
+            _fresh_tables()
+            alone.append(run_cases(P, [c], sc, hold)[0])
+        _fresh_tables()
+        assert run_cases(P, cases, sc, hold) == alone
+
+
+def test_tables_cached_on_the_mechanics_equal_tables_built_afresh():
+    from model import system
+
+    for p in (P, ServoParams(p1=210e3, T2=460.0), ServoParams(d1=0.9e-3), ServoParams(ky=2000.0)):
+        cached = system._tables_of(p, True)
+        _fresh_tables()
+        fresh = system._tables_of(p, True)
+        assert all(np.array_equal(a, b) for a, b in zip(cached, fresh, strict=True))
+
+
+def test_run_array_gives_the_numbers_of_run_cases():
+    from model.batch import ARRAY_COLUMNS, run_array, run_cases
+    from model.metrics import REASONS
+
+    sc = Scenario(kind="angle_step", target="80 deg", t_end=1.0)
+    values = np.array([[0.75e-3, 50e-6], [1.0e-3, 25e-6], [4e-3, 50e-6]])  # the last: d2 out of range
+    ok, out = run_array(P, ["d1", "V"], values, sc, ("n",))
+    rows = run_cases(P, [{"d1": d, "V": v} for d, v in values.tolist()], sc, ("n",))
+    assert ok.tolist() == [r["ok"] for r in rows] == [True, True, False]
+    assert np.isnan(out[2]).all()
+    for k in (0, 1):
+        for c, name in enumerate(ARRAY_COLUMNS):
+            want = rows[k][name]
+            if name.endswith(".reason"):
+                want = None if want is None else REASONS.index(want)
+            assert (np.isnan(out[k, c]) and want is None) or out[k, c] == want, name
+
+
+def test_the_tables_cache_keys_on_the_fields_read():
+    from model.memo import by_reads
+
+    calls = []
+
+    @by_reads()
+    def load(p):
+        calls.append(1)
+        return p.a1 if p.load_model == "angle_dependent" else p.a2
+
+    assert load(P) == load(ServoParams(p1=200e3)) == P.a1 and len(calls) == 1  # p1 not read
+    assert load(ServoParams(a1=P.a1 * 2)) == P.a1 * 2 and len(calls) == 2
+    held = ServoParams(load_model="held_at_target")
+    assert load(held) == P.a2 and load(held.model_copy(update={"a1": 1.0})) == P.a2  # a1 unread there
+    assert len(calls) == 3
