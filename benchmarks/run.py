@@ -2,12 +2,14 @@
 
     python -m benchmarks.run            # everything (10-20 minutes on 2 shared cores)
     python -m benchmarks.run --quick    # smaller Monte Carlo and shorter server loads
+    python -m benchmarks.run --only dask --mc-cases 100000 --dask-workers 2
     python -m benchmarks.run --only single,accuracy,sweep
 
 Sections: ``single`` (one warm simulation against scipy LSODA over a plain-Python rhs),
 ``accuracy`` (the fast path against scipy Radau at rtol 1e-10), ``sweep``
-(1,000 cases on 2 processes), ``dask`` (Monte Carlo on a local Dask cluster, 1 against 2
-workers), ``server`` (REST latency and throughput, 20 live clients, cold start of
+(1,000 cases on 2 processes), ``dask`` (Monte Carlo on a local Dask cluster of 1 and of 2
+workers: CPU per case against a warm run in process; ``--mc-cases 100000`` for the figure of
+issue 5), ``server`` (REST latency and throughput, 20 live clients, cold start of
 ``apu-servo serve``). Everything binds to 127.0.0.1 and every phase is bounded in time; the
 processes started here are stopped by their own handles.
 """
@@ -234,17 +236,28 @@ def _warm_n(_: int) -> bool:
 
 
 # --- Monte Carlo on Dask -------------------------------------------------------------------------
-def bench_dask(args: argparse.Namespace) -> None:
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        row("dask Monte Carlo", "skipped", "", "", "distributed not installed")
-        return
+MC_CASES_PER_TASK = 1000  # one task: one base, one scenario, a 1000 x 3 array; two arrays back
+
+
+def mc_batch(task: tuple[Any, ...]) -> tuple[int, int, float]:
+    """:func:`model.batch.run_array` on one ``(base, names, values, scenario)``: (cases, ok, the
+    task's own CPU time)."""
+    from model.batch import run_array
+
+    c0 = time.process_time()
+    base, names, values, scen = task
+    ok, _out = run_array(base, names, values, scen)
+    return len(ok), int(ok.sum()), time.process_time() - c0
+
+
+def _cpu() -> float:
+    return time.process_time()
+
+
+def mc_problem(n: int) -> tuple[Any, Any, list[str], np.ndarray]:
     from model import Scenario, ServoParams
     from model.sweeps import monte_carlo_cases
 
-    n = args.mc_cases
-    print(f"\n[dask] Monte Carlo, {n:,} cases (p1 +-10 kPa, T2 sigma 5 K, d1 +-0.02 mm), angle_step 3 s")
     base, sc = ServoParams(), Scenario(kind="angle_step", target="80 deg", t_end=3.0)
     tol = {
         "p1": {"dist": "uniform", "half_width": "10 kPa"},
@@ -252,12 +265,38 @@ def bench_dask(args: argparse.Namespace) -> None:
         "d1": {"dist": "uniform", "half_width": "0.02 mm"},
     }
     cases = monte_carlo_cases(base, tol, n, seed=0)
+    names = list(tol)
+    return base, sc, names, np.array([[c[k] for k in names] for c in cases])
+
+
+def bench_dask(args: argparse.Namespace) -> None:
+    """CPU per case of a Monte Carlo on a local Dask cluster (the workers' whole process CPU,
+    summed over the workers, over the cases), beside the CPU of one warm run in this process."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        row("dask Monte Carlo", "skipped", "", "", "distributed not installed")
+        return
+    from model import simulate
+    from model.system import warm_up
+
+    n = args.mc_cases
+    print(f"\n[dask] Monte Carlo, {n:,} cases (p1 +-10 kPa, T2 sigma 5 K, d1 +-0.02 mm), angle_step 3 s")
+    base, sc, names, values = mc_problem(n)
     bd, sd = base.model_dump(), sc.model_dump()
-    tasks = [(bd, c, sd, (), False) for c in cases]
-    batches = _chunks(tasks, 500)
+    tasks = [(bd, names, values[a : a + MC_CASES_PER_TASK], sd) for a in range(0, n, MC_CASES_PER_TASK)]
+    # the baseline: one warm run in this process (the same parameters again: tables cached)
+    warm_up()
+    for _ in range(20):
+        simulate(base, sc)
+    runs = max(50, min(400, n // 100))
+    c0 = time.process_time()
+    for _ in range(runs):
+        simulate(base, sc)
+    base_cpu = (time.process_time() - c0) / runs
+    row("in process: one warm run, angle_step 3 s (CPU)", f"{base_cpu * 1e3:.2f} ms", "", "", "the baseline")
     times: dict[int, float] = {}
-    cpu_par: dict[int, float] = {}
-    for workers in (1, 2):
+    for workers in args.dask_workers:
         with (
             LocalCluster(
                 n_workers=workers,
@@ -269,34 +308,44 @@ def bench_dask(args: argparse.Namespace) -> None:
             ) as cluster,
             Client(cluster) as client,
         ):
-            client.run(_warm)
+            client.run(warm_up)
+            cpu0 = client.run(_cpu)
             t0 = time.perf_counter()
-            futs = client.map(run_batch, batches, pure=False)
-            res = client.gather(futs)
+            res = client.gather(client.map(mc_batch, tasks, pure=False))
             times[workers] = time.perf_counter() - t0
-        done = sum(len(b) for b, _ in res)
-        ok = sum(1 for b, _ in res for r in b if r[0])
-        cpu = sum(c for _, c in res)
-        cpu_par[workers] = cpu / times[workers]
+            cpu1 = client.run(_cpu)
+        cpu = sum(cpu1[w] - cpu0[w] for w in cpu1)
+        done, ok, in_tasks = sum(r[0] for r in res), sum(r[1] for r in res), sum(r[2] for r in res)
+        per_case = cpu / done
+        verdict = f"{'met' if per_case <= 1e-3 else 'NOT met'} (<= 1 ms); "
         row(
-            f"dask {workers} worker(s): {done:,} cases ({ok:,} ok)",
-            f"{times[workers]:.1f} s",
-            "",
-            f"{done / times[workers]:.0f}/s",
-            f"CPU {cpu / done * 1e3:.2f} ms/case, "
-            f"{cpu_par[workers]:.2f} cores busy; load avg {os.getloadavg()[0]:.1f}",
+            f"dask {workers} worker(s): {done:,} cases ({ok:,} ok), CPU per case",
+            f"{per_case * 1e3:.2f} ms",
+            f"{base_cpu * 1e3:.2f} ms",
+            f"{per_case / base_cpu:.2f}x",
+            verdict + f"wall {times[workers]:.1f} s, {cpu / times[workers]:.2f} cores busy, "
+            f"load avg {os.getloadavg()[0]:.1f}",
         )
-    speedup = times[1] / times[2]
-    verdict = "met" if speedup >= 1.7 else "NOT met"
-    row(
-        "dask scaling, 2 workers against 1",
-        f"{speedup:.2f}x",
-        "2.00x ideal",
-        f"{speedup / 2:.0%}",
-        f"{verdict} (>= 1.7x)",
-    )
-    print("  (cores busy = the workers' CPU time over the wall time: below 2 with 2 workers means the")
-    print("   other processes on this shared machine held the second core, not that the work serialised)")
+        row(
+            "  of which inside the tasks (the cases themselves)",
+            f"{in_tasks / done * 1e3:.2f} ms",
+            f"{base_cpu * 1e3:.2f} ms",
+            f"{in_tasks / done / base_cpu:.2f}x",
+            f"the rest, {(cpu - in_tasks) / times[workers] * 1e3:.0f} ms of CPU a second of wall: Dask's own",
+        )
+    if 1 in times and 2 in times:
+        speedup = times[1] / times[2]
+        verdict = "met" if speedup >= 1.7 else "NOT met"
+        row(
+            "dask scaling, 2 workers against 1 (wall)",
+            f"{speedup:.2f}x",
+            "2.00x ideal",
+            f"{speedup / 2:.0%}",
+            f"{verdict} (>= 1.7x)",
+        )
+    print("  (CPU per case: the workers' whole process CPU during the run, Dask's own included, summed")
+    print("   over the workers, over the cases; ratio: against the warm in-process run. Cores busy")
+    print("   below the workers' count means other processes held the cores, not that work serialised)")
 
 
 # --- the server -----------------------------------------------------------------------------------
@@ -308,13 +357,19 @@ def bench_server(args: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="10,000 Monte Carlo cases, shorter server loads")
-    ap.add_argument("--mc-cases", type=int, default=None, help="Monte Carlo cases (default 100,000)")
+    ap.add_argument("--quick", action="store_true", help="5,000 Monte Carlo cases, shorter server loads")
+    ap.add_argument(
+        "--mc-cases", type=int, default=None, help="Monte Carlo cases (default 20,000; issue 5: 100000)"
+    )
+    ap.add_argument(
+        "--dask-workers", default="1,2", help="the Dask clusters to run, by worker count (default 1,2)"
+    )
     ap.add_argument("--only", default="single,accuracy,sweep,dask,server", help="comma-separated sections")
     ap.add_argument("--single-seconds", type=float, default=None, help="time spent on each single figure")
     args = ap.parse_args(argv)
     if args.mc_cases is None:
-        args.mc_cases = 10_000 if args.quick else 100_000
+        args.mc_cases = 5_000 if args.quick else 20_000
+    args.dask_workers = [int(w) for w in str(args.dask_workers).split(",") if w.strip()]
     if args.single_seconds is None:
         args.single_seconds = 4.0 if args.quick else 12.0
     import numba
