@@ -108,7 +108,7 @@ def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
 ) -> None:
     """The trainer logs in and presents; a trainee's browser with no token and no login cookie
     opens the join link: no login form, the trainer's run on screen, the panel read-only, and
-    the trainer's next run follows."""
+    the trainer's next run follows; detached, it stops following, and following again catches up."""
     trainer_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
     trainee_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
     try:
@@ -142,6 +142,19 @@ def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
         trainer.fill("#p-d1", "0.9")
         trainer.dispatch_event("#p-d1", "change")
         trainee.wait_for_function("S.run && Math.abs(S.run.params.d1 - 0.9e-3) < 1e-9 && !S.busy")
+        # detached, the trainee stops following; following again brings the trainer's newest state
+        trainee.click("#presenter-follow")
+        assert not trainee.evaluate("document.querySelector('#panel').inert")
+        trainer.fill("#p-d1", "1.0")
+        trainer.dispatch_event("#p-d1", "change")
+        trainer.wait_for_function("Math.abs(S.run.params.d1 - 1.0e-3) < 1e-9 && !S.busy")
+        seq = int(trainee.evaluate("document.body.dataset.followSeq || '0'"))
+        trainer.evaluate("setPlaying(false); setPlaying(true)")  # a state sent after the new run
+        trainee.wait_for_function(f"Number(document.body.dataset.followSeq || 0) > {seq}")
+        assert trainee.evaluate("S.run.params.d1") == pytest.approx(0.9e-3), "a detached trainee followed"
+        trainee.click("#presenter-follow")
+        trainee.wait_for_function("Math.abs(S.run.params.d1 - 1.0e-3) < 1e-9 && !S.busy")
+        assert trainee.evaluate("document.querySelector('#panel').inert")
         refused = [(s, u) for s, u in statuses if s in (401, 403)]
         assert not refused, refused
         assert not errors, errors
