@@ -84,15 +84,21 @@ def test_a_follower_sees_the_presenter_s_lesson_and_answers(page):
     follower.wait_for_selector("body[data-ready='1']")
     follower.wait_for_function("S.lessonId === 'mine' && S.demo === 0")  # the presenter's lesson
     assert follower.evaluate("document.querySelector('#panel').inert")  # read-only
-    page.select_option("#lesson-pick", "guided_demo")
-    page.wait_for_function("document.querySelector('#demo-step').textContent === 'step 1 / 4'")
+    # the troubleshooting lesson: the trainer drives, the trainee follows the fault and answers
+    page.select_option("#lesson-pick", "troubleshooting")
+    page.wait_for_function("document.querySelector('#demo-step').textContent === 'step 1 / 9'")
+    page.wait_for_selector("#demo[data-done='1']")
     page.click("#demo-next")
     page.wait_for_selector("#demo[data-done='2']")
-    follower.wait_for_function("S.lessonId === 'guided_demo' && S.demo === 1")
-    follower.wait_for_selector("#demo[data-done='2']")
+    follower.wait_for_function("S.lessonId === 'troubleshooting' && S.demo === 1")
+    # the trainer's faulted run is on the trainee's screen, the healthy one kept beside it
+    follower.wait_for_function(
+        "S.run && JSON.stringify(S.run.scenario.faults || []).includes('orifice_clog') && !S.busy"
+    )
+    follower.wait_for_function("document.querySelectorAll('#metrics tbody tr').length === 2")
     page.wait_for_selector("#presenter-tally:not([hidden])")
-    follower.click("#lesson-question button[data-choice='2']")
-    page.wait_for_function("document.querySelector('#presenter-tally').dataset.counts === '0,0,1'")
+    follower.click("#lesson-question button[data-choice='0']")
+    page.wait_for_function("document.querySelector('#presenter-tally').dataset.counts === '1,0,0'")
     follower.click("#presenter-follow")  # detach: explore a copy
     assert not follower.evaluate("document.querySelector('#panel').inert")
     follower.context.close()
