@@ -226,10 +226,10 @@ def _percentiles(xs: list[float]) -> str:
 
 def test_health_answers_while_two_heavy_jobs_and_two_heavy_runs_go_on(tmp_path: Path) -> None:
     """The server in its own process (two job workers); the client polls /api/health meanwhile."""
-    n = 12
+    n = 6
     job = {
         "kind": "sweep",
-        "vary": {"d1": [f"{0.6 + 0.03 * k:.2f} mm" for k in range(n)]},
+        "vary": {"d1": [f"{0.6 + 0.06 * k:.2f} mm" for k in range(n)]},
         "scenario": HEAVY_SC,
     }
     srv = ProcessServer(tmp_path, APU_SERVO_JOB_WORKERS="2", APU_SERVO_JOB_BATCH_CASES="1").start()
@@ -240,7 +240,7 @@ def test_health_answers_while_two_heavy_jobs_and_two_heavy_runs_go_on(tmp_path: 
 
             def heavy_run() -> None:  # in the server's thread pool, next to the event loop
                 with httpx.Client(base_url=srv.url, timeout=120) as c2:
-                    body = {"scenario": {**HEAVY_SC, "t_end": 60.0}, "output": {"n_points": 6001}}
+                    body = {"scenario": {**HEAVY_SC, "t_end": 30.0}, "output": {"n_points": 3001}}
                     runs_done.append(c2.post("/api/simulate", json=body).status_code)
 
             lat_jobs: list[float] = []

@@ -101,6 +101,12 @@ class Server:
         self.proc = None
 
 
+NO_LOOP = """document.addEventListener("DOMContentLoaded", () => {
+  const box = document.querySelector("#loop");
+  if (box) box.checked = false;
+});"""
+
+
 def open_page(
     browser: Any,
     url: str,
@@ -109,10 +115,16 @@ def open_page(
     *,
     init_script: str | None = None,
     timeout: int = LONG,
+    loop: bool = False,
     **context: Any,
 ) -> Any:
     """A page in a context of its own at ``width`` x ``height``, at ``url``; its uncaught errors
-    collect in ``page.errors``, the requests it makes in ``page.requests``."""
+    collect in ``page.errors``, the requests it makes in ``page.requests``.
+
+    Unless ``loop``, the page's *loop* box starts unticked: each run plays once and the page goes
+    quiet. A page that loops its run keeps more than a core busy rendering in software (the plots'
+    cursors and the 3D scene at each frame), which the tier's other pages and the suite's other
+    worker would wait behind; the tests that need a playing page start playback themselves."""
     ctx = browser.new_context(viewport={"width": width, "height": height}, **context)
     pg = ctx.new_page()
     pg.errors = []
@@ -120,6 +132,8 @@ def open_page(
     pg.requests = []
     pg.on("request", lambda r: pg.requests.append(r.url))
     pg.set_default_timeout(timeout)
+    if not loop:
+        pg.add_init_script(NO_LOOP)
     if init_script:
         pg.add_init_script(init_script)
     pg.goto(url)

@@ -91,11 +91,14 @@ def test_scene_connects_and_draws(page):
     page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
     page.wait_for_function("S.t > 0.04")
     a = scene_pixels(page)
-    page.wait_for_function("S.t > 0.25")
-    b = scene_pixels(page)
     import numpy as np
 
-    changed = np.count_nonzero(np.abs(a - b).sum(axis=-1) > 40)
+    # the picture changes as the plate opens (over the first 0.6 s of the run, 6 s at this speed;
+    # a loaded machine may draw late, so look again until the clock has passed the opening)
+    changed = 0
+    while changed <= 2000 and page.evaluate("S.playing && S.t < 1.5"):
+        page.wait_for_timeout(500)
+        changed = np.count_nonzero(np.abs(a - scene_pixels(page)).sum(axis=-1) > 40)
     assert changed > 2000, f"only {changed} pixels changed while the run played"
     shot(page, "1-scene-playing")
     # from here on, runs play once and quickly: software WebGL is costly on a shared machine
@@ -126,7 +129,7 @@ def test_run_fills_plots(page):
     assert header.startswith("t [s],p2 [Pa]")
     # the time cursor follows the clock
     page.evaluate("setPlaying(false); setTime(1.5)")
-    left = page.evaluate("parseFloat(S.plots[0].cur.style.left)")
+    left = page.evaluate("parseFloat(S.plots[0].cur.dataset.x)")
     assert left > 10
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from .kit import open_page
+from .kit import NO_LOOP, open_page
 
 pytestmark = pytest.mark.browser
 
@@ -76,7 +76,9 @@ def test_a_follower_sees_the_presenter_s_lesson_and_answers(page):
     page.click("#presenter-start")
     page.wait_for_selector("#presenter-status[data-code]")
     code = page.get_attribute("#presenter-status", "data-code")
-    follower = page.context.browser.new_context(viewport={"width": 1600, "height": 950}).new_page()
+    follower_ctx = page.context.browser.new_context(viewport={"width": 1600, "height": 950})
+    follower_ctx.add_init_script(NO_LOOP)  # each run plays once (kit.open_page)
+    follower = follower_ctx.new_page()
     errors: list[str] = []
     follower.on("pageerror", lambda e: errors.append(str(e)))
     follower.set_default_timeout(60_000)

@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from .kit import ARTIFACTS, Server
+from .kit import ARTIFACTS, NO_LOOP, Server
 
 pytestmark = pytest.mark.browser
 
@@ -38,6 +38,7 @@ def guarded_url(browser: Any, tmp_path_factory: pytest.TempPathFactory) -> Itera
 def test_the_page_logs_in_and_then_works(browser: Any, guarded_url: str) -> None:
     statuses: list[tuple[int, str]] = []
     ctx = browser.new_context(viewport={"width": 1600, "height": 950})
+    ctx.add_init_script(NO_LOOP)  # each run plays once (kit.open_page)
     page = ctx.new_page()
     page.set_default_timeout(60_000)
     errors: list[str] = []
@@ -111,6 +112,8 @@ def test_a_trainee_with_only_the_join_link_follows_a_guarded_presentation(
     the trainer's next run follows; detached, it stops following, and following again catches up."""
     trainer_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
     trainee_ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+    for c in (trainer_ctx, trainee_ctx):
+        c.add_init_script(NO_LOOP)  # each run plays once (kit.open_page)
     try:
         r = trainer_ctx.request.post(guarded_url + "/api/login", data={"token": TOKEN})
         assert r.ok, r.text()

@@ -14,12 +14,22 @@ export function valueAt(key, t) {
   return a[lo] + f * (a[hi] - a[lo]);
 }
 
-export function setTime(t, { send = true } = {}) {
+const TEXT_EVERY_MS = 100; // during playback the clock's text and the scrub bar move at 10 Hz
+
+/** Move the clock to ``t``: the plots' cursors at once; the clock's text and the scrub bar too,
+ * except on a playback frame (``frame``) that comes within TEXT_EVERY_MS of the last text. Text
+ * and a range input changed at every display frame made the browser lay out and repaint the
+ * header sixty times a second, most of what a playing page cost (a core, in software rendering). */
+export function setTime(t, { send = true, frame = false } = {}) {
   S.t = Math.min(Math.max(t, 0), S.tEnd);
-  $("#scrub").value = String(Math.round(1000 * S.t / (S.tEnd || 1)));
-  let txt = `t = ${S.t.toFixed(3)} s`;
-  if (S.run) txt += `   ${readout((k) => valueAt(k, S.t), S.run.params)}`;
-  $("#clock").textContent = txt;
+  const now = performance.now();
+  if (!frame || !(now - S.textAt < TEXT_EVERY_MS)) {
+    S.textAt = now;
+    $("#scrub").value = String(Math.round(1000 * S.t / (S.tEnd || 1)));
+    let txt = `t = ${S.t.toFixed(3)} s`;
+    if (S.run) txt += `   ${readout((k) => valueAt(k, S.t), S.run.params)}`;
+    $("#clock").textContent = txt;
+  }
   updateCursor();
   if (send) sendTime(true);
 }
@@ -41,7 +51,7 @@ function tick(now) {
   if (t >= S.tEnd) {
     if ($("#loop").checked) t = 0; else { setTime(S.tEnd); setPlaying(false); return; }
   }
-  setTime(t, { send: false });
+  setTime(t, { send: false, frame: true });
   sendTime(false);
   requestAnimationFrame(tick);
 }

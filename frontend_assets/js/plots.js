@@ -301,17 +301,23 @@ export function clearMarks() {
   updateCursor();
 }
 
+/** The time cursor and the two marks of every plot, moved at each frame of playback. They are
+ * moved by a transform only (their own compositor layer, app.css): nothing is laid out or
+ * repainted, and nothing of the page's layout is read, so a page that plays costs little. */
 export function updateCursor() {
   for (const p of S.plots) {
     if (!p.cur) continue;
     const show = S.run && !S.live && !p.xy;
-    const x = p.u.valToPos(S.t, "x");
-    p.cur.style.left = `${x}px`; p.cur.style.height = `${p.u.over.clientHeight}px`;
-    p.cur.style.display = show ? "block" : "none";
+    place(p.cur, show, p.u.valToPos(S.t, "x"));
     p.marks.forEach((m, i) => {
       const v = S.marks[i];
-      m.style.display = show && Number.isFinite(v) ? "block" : "none";
-      if (Number.isFinite(v)) { m.style.left = `${p.u.valToPos(v, "x")}px`; m.style.height = `${p.u.over.clientHeight}px`; }
+      place(m, show && Number.isFinite(v), Number.isFinite(v) ? p.u.valToPos(v, "x") : 0);
     });
   }
+}
+
+function place(el, show, x) {
+  const display = show ? "block" : "none";
+  if (el.style.display !== display) el.style.display = display;
+  if (show) { el.style.transform = `translateX(${x}px)`; el.dataset.x = String(x); }
 }

@@ -11,6 +11,7 @@ function newSid() {
 export function wsUrl(path) { return `${location.protocol === "https:" ? "wss:" : "ws:"}//${location.host}${path}`; }
 
 export function connectScene() {
+  $("#scene").addEventListener("load", applyFrames);
   S.sid = sessionStorage.getItem("apu-scene-session") || newSid();
   sessionStorage.setItem("apu-scene-session", S.sid);
   // The relay reads the id from the viser client's websocket query; the cookie is a fallback.
@@ -18,6 +19,57 @@ export function connectScene() {
   document.cookie = `apu_scene=${S.sid}; path=/viser; SameSite=Strict`;
   loadSceneClient();
   openSceneChannel();
+}
+
+// --- the scene's frame budget ---------------------------------------------------------------------
+// The 3D client's iframe is same-origin: it shares this page's thread. Where the browser renders
+// WebGL in software (no GPU: a VM, a remote desktop, headless), its frames at the display's rate
+// cost more than a core, and the plots and the clock waited behind them. There the scene draws at
+// most SOFTWARE_FRAME_MS apart; while a what-if slider moves, DRAG_FRAME_MS apart. With a GPU,
+// every display frame, as viser draws it.
+const SOFTWARE_FRAME_MS = 50;
+const DRAG_FRAME_MS = 250;
+let dragging = false;
+
+/** Whether this browser renders WebGL in software (its renderer's name says so), or has none. */
+function softwareWebGL() {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl");
+    if (!gl) return true;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    gl.getExtension("WEBGL_lose_context")?.loseContext();
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch { return false; }
+}
+
+function frameMs() {
+  if (dragging) return DRAG_FRAME_MS;
+  if (S.softwareGL === undefined) S.softwareGL = softwareWebGL();
+  return S.softwareGL ? SOFTWARE_FRAME_MS : 0;
+}
+
+/** Apply the frame budget to the 3D client's window (after each load of the client, and when a
+ * drag starts or ends): its requestAnimationFrame waits the budget's interval first. */
+function applyFrames() {
+  let win = null;
+  try { win = $("#scene")?.contentWindow; } catch { return; }
+  if (!win?.requestAnimationFrame) return;
+  try {
+    if (!win.__apuRaf) {
+      const raf = win.requestAnimationFrame.bind(win);
+      win.__apuRaf = raf;
+      win.requestAnimationFrame = (cb) => (win.__apuFrameMs ? win.setTimeout(() => raf(cb), win.__apuFrameMs) : raf(cb));
+    }
+    win.__apuFrameMs = frameMs();
+    S.sceneFrameMs = win.__apuFrameMs;
+  } catch { /* the scene is not ours to slow (another origin): leave it */ }
+}
+
+/** While a what-if slider moves (``slow``), the scene draws a frame every DRAG_FRAME_MS only. */
+export function setSceneFrames(slow) {
+  dragging = slow;
+  applyFrames();
 }
 
 /** (Re)load the 3D client in its iframe, linked to this page's session. */
