@@ -99,7 +99,11 @@ def test_scene_connects_and_draws(page):
     while changed <= 2000 and page.evaluate("S.playing && S.t < 1.5"):
         page.wait_for_timeout(500)
         changed = np.count_nonzero(np.abs(a - scene_pixels(page)).sum(axis=-1) > 40)
-    assert changed > 2000, f"only {changed} pixels changed while the run played"
+    state = page.evaluate(
+        "({t: S.t, playing: S.playing, clients: S.sceneClients, frameMs: S.sceneFrameMs,"
+        " status: document.querySelector('#scene-status').textContent})"
+    )
+    assert changed > 2000, f"only {changed} pixels changed while the run played: {state}"
     shot(page, "1-scene-playing")
     # from here on, runs play once and quickly: software WebGL is costly on a shared machine
     page.evaluate("setPlaying(false)")

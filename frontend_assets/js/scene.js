@@ -22,32 +22,16 @@ export function connectScene() {
 }
 
 // --- the scene's frame budget ---------------------------------------------------------------------
-// The 3D client's iframe is same-origin: it shares this page's thread. Where the browser renders
-// WebGL in software (no GPU: a VM, a remote desktop, headless), its frames at the display's rate
-// cost more than a core, and the plots and the clock waited behind them. There the scene draws at
-// most SOFTWARE_FRAME_MS apart; while a what-if slider moves, DRAG_FRAME_MS apart. With a GPU,
-// every display frame, as viser draws it.
-const SOFTWARE_FRAME_MS = 50;
+// The 3D client's iframe is same-origin: it shares this page's thread. While a what-if slider
+// moves, the scene draws a frame every DRAG_FRAME_MS only, so that the plots' requests do not
+// wait behind its frames (in software WebGL they cost more than a core); otherwise every display
+// frame, as viser draws it. (A standing budget where WebGL renders in software was tried and
+// dropped: viser's client takes its messages at its frames, and on a loaded machine it fell
+// seconds behind the server's scene.)
 const DRAG_FRAME_MS = 250;
 let dragging = false;
 
-/** Whether this browser renders WebGL in software (its renderer's name says so), or has none. */
-function softwareWebGL() {
-  try {
-    const gl = document.createElement("canvas").getContext("webgl");
-    if (!gl) return true;
-    const info = gl.getExtension("WEBGL_debug_renderer_info");
-    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
-    gl.getExtension("WEBGL_lose_context")?.loseContext();
-    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
-  } catch { return false; }
-}
-
-function frameMs() {
-  if (dragging) return DRAG_FRAME_MS;
-  if (S.softwareGL === undefined) S.softwareGL = softwareWebGL();
-  return S.softwareGL ? SOFTWARE_FRAME_MS : 0;
-}
+function frameMs() { return dragging ? DRAG_FRAME_MS : 0; }
 
 /** Apply the frame budget to the 3D client's window (after each load of the client, and when a
  * drag starts or ends): its requestAnimationFrame waits the budget's interval first. */
