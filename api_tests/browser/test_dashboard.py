@@ -86,19 +86,25 @@ def test_scene_connects_and_draws(page):
         assert time.monotonic() < deadline, "the scene never drew the mechanism"
         time.sleep(0.5)
     dismiss_notice(page)
-    # slow playback from the start: the plate is opening, so the picture must change
-    page.select_option("#speed", "0.1")
-    page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
-    page.wait_for_function("S.t > 0.04")
-    a = scene_pixels(page)
+    # the server's compiled path has loaded (a fresh server loads it in its own process for a few
+    # seconds after it starts, the scene's drawing thread waiting meanwhile)
+    page.wait_for_function("document.body.dataset.solverPath === 'compiled'", timeout=300_000)
     import numpy as np
 
-    # the picture changes as the plate opens (over the first 0.6 s of the run, 6 s at this speed;
-    # a loaded machine may draw late, so look again until the clock has passed the opening)
+    # slow playback from the start: the plate is opening, so the picture must change (over the
+    # first 0.6 s of the run, 6 s at this speed; a loaded machine may draw late, so look again
+    # until the clock has passed the opening, and play it a second time if nothing moved)
+    page.select_option("#speed", "0.1")
     changed = 0
-    while changed <= 2000 and page.evaluate("S.playing && S.t < 1.5"):
-        page.wait_for_timeout(500)
-        changed = np.count_nonzero(np.abs(a - scene_pixels(page)).sum(axis=-1) > 40)
+    for _ in range(2):
+        page.evaluate("setPlaying(false); setTime(0); setPlaying(true)")
+        page.wait_for_function("S.t > 0.04")
+        a = scene_pixels(page)
+        while changed <= 2000 and page.evaluate("S.playing && S.t < 1.5"):
+            page.wait_for_timeout(500)
+            changed = np.count_nonzero(np.abs(a - scene_pixels(page)).sum(axis=-1) > 40)
+        if changed > 2000:
+            break
     state = page.evaluate(
         "({t: S.t, playing: S.playing, clients: S.sceneClients, frameMs: S.sceneFrameMs,"
         " status: document.querySelector('#scene-status').textContent})"
