@@ -249,12 +249,10 @@ def test_live_mode_plate_follows_the_slider(page):
 
 
 def test_two_pages_have_their_own_scenes(page, base_url):
-    other = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    # a shared link carries the parameters: the second page opens with them and runs them
+    link = "/?preset=paper&kind=angle_step&target=70&t_end=2&p.d1=0.75"
+    p2 = open_page(page.context.browser, base_url + link, 1280, 800, timeout=60_000)
     try:
-        p2 = other.new_page()
-        p2.set_default_timeout(60_000)
-        # a shared link carries the parameters: the second page opens with them and runs them
-        p2.goto(base_url + "/?preset=paper&kind=angle_step&target=70&t_end=2&p.d1=0.75")
         p2.wait_for_function("S.sceneClients >= 1 && S.runCount >= 1 && !S.busy")
         assert p2.locator("#p-d1").input_value() == "0.75"
         assert "angle_step 70 deg, d1=0.75 mm" in p2.locator("#legend").inner_text()
@@ -264,23 +262,21 @@ def test_two_pages_have_their_own_scenes(page, base_url):
         assert p2.evaluate("S.sceneClients") == 1
         assert page.evaluate("S.sceneClients") == 1
     finally:
-        other.close()
+        p2.context.close()
 
 
 def test_share_link_carries_the_versions(page, base_url):
     v = page.evaluate("S.meta.versions")
     assert f"v={v['format_version']}.{v['model_version']}" in page.url
-    other = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    # a link made under another model version still opens, and says what may differ
+    link = "/?v=1.999&preset=paper&kind=angle_step&target=70&t_end=1"
+    p2 = open_page(page.context.browser, base_url + link, 1280, 800, timeout=60_000)
     try:
-        p2 = other.new_page()
-        p2.set_default_timeout(60_000)
-        # a link made under another model version still opens, and says what may differ
-        p2.goto(base_url + "/?v=1.999&preset=paper&kind=angle_step&target=70&t_end=1")
         p2.wait_for_function("S.runCount >= 1 && !S.busy")
         p2.wait_for_function("document.querySelector('#message').textContent.includes('version 999')")
         assert f"runs version {v['model_version']}" in p2.locator("#message").inner_text()
     finally:
-        other.close()
+        p2.context.close()
 
 
 def test_studies_one_click(page):

@@ -256,16 +256,13 @@ def test_share_link_carries_kept_runs(page):
     page.click("#share")
     url = page.url
     assert "state=" in url
-    other = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    p2 = open_page(page.context.browser, url, 1280, 800)
     try:
-        p2 = other.new_page()
-        p2.set_default_timeout(120_000)
-        p2.goto(url)
         p2.wait_for_function("S.kept.length === 1 && S.runCount >= 2 && !S.busy")
         assert p2.evaluate("S.kept[0].label") == "baseline"
         assert p2.evaluate("S.runBody.scenario.t_end") == page.evaluate("S.runBody.scenario.t_end")
     finally:
-        other.close()
+        p2.context.close()
 
 
 def test_bode_and_margins(page):
