@@ -106,7 +106,7 @@ def test_scene_connects_and_draws(page):
         if changed > 2000:
             break
     state = page.evaluate(
-        "({t: S.t, playing: S.playing, clients: S.sceneClients, frameMs: S.sceneFrameMs,"
+        "({t: S.t, playing: S.playing, clients: S.sceneClients,"
         " status: document.querySelector('#scene-status').textContent})"
     )
     assert changed > 2000, f"only {changed} pixels changed while the run played: {state}"

@@ -11,7 +11,6 @@ function newSid() {
 export function wsUrl(path) { return `${location.protocol === "https:" ? "wss:" : "ws:"}//${location.host}${path}`; }
 
 export function connectScene() {
-  $("#scene").addEventListener("load", applyFrames);
   S.sid = sessionStorage.getItem("apu-scene-session") || newSid();
   sessionStorage.setItem("apu-scene-session", S.sid);
   // The relay reads the id from the viser client's websocket query; the cookie is a fallback.
@@ -19,41 +18,6 @@ export function connectScene() {
   document.cookie = `apu_scene=${S.sid}; path=/viser; SameSite=Strict`;
   loadSceneClient();
   openSceneChannel();
-}
-
-// --- the scene's frame budget ---------------------------------------------------------------------
-// The 3D client's iframe is same-origin: it shares this page's thread. While a what-if slider
-// moves, the scene draws a frame every DRAG_FRAME_MS only, so that the plots' requests do not
-// wait behind its frames (in software WebGL they cost more than a core); otherwise every display
-// frame, as viser draws it. (A standing budget where WebGL renders in software was tried and
-// dropped: viser's client takes its messages at its frames, and on a loaded machine it fell
-// seconds behind the server's scene.)
-const DRAG_FRAME_MS = 250;
-let dragging = false;
-
-function frameMs() { return dragging ? DRAG_FRAME_MS : 0; }
-
-/** Apply the frame budget to the 3D client's window (after each load of the client, and when a
- * drag starts or ends): its requestAnimationFrame waits the budget's interval first. */
-function applyFrames() {
-  let win = null;
-  try { win = $("#scene")?.contentWindow; } catch { return; }
-  if (!win?.requestAnimationFrame) return;
-  try {
-    if (!win.__apuRaf) {
-      const raf = win.requestAnimationFrame.bind(win);
-      win.__apuRaf = raf;
-      win.requestAnimationFrame = (cb) => (win.__apuFrameMs ? win.setTimeout(() => raf(cb), win.__apuFrameMs) : raf(cb));
-    }
-    win.__apuFrameMs = frameMs();
-    S.sceneFrameMs = win.__apuFrameMs;
-  } catch { /* the scene is not ours to slow (another origin): leave it */ }
-}
-
-/** While a what-if slider moves (``slow``), the scene draws a frame every DRAG_FRAME_MS only. */
-export function setSceneFrames(slow) {
-  dragging = slow;
-  applyFrames();
 }
 
 /** (Re)load the 3D client in its iframe, linked to this page's session. */

@@ -10,7 +10,6 @@ import { errorText, markBad, say } from "./api.js";
 import { markChanged, overrides, paramRows, presetValues, scenario } from "./panel.js";
 import { drawnSeries } from "./plots.js";
 import { runNow, showRun } from "./runs.js";
-import { setSceneFrames } from "./scene.js";
 
 /** Decode the f32 body (server.serialize.f32_body) into the JSON's shape: {series: {t: [...]}, ...}. */
 export function decodeF32(buf) {
@@ -25,17 +24,34 @@ export function decodeF32(buf) {
 }
 
 const SCENE_EVERY_MS = 1000;
+const SCENE_DRAG_FRAME_MS = 250;  // the scene's frame interval while a slider moves
 const DRAG_END_MS = 400;  // no what-if input for this long: the drag is over
 
-/** While a slider moves, the 3D client draws a frame every 250 ms only (scene.js:
- *  setSceneFrames): its iframe is same-origin, so it shares this page's thread, and in a browser
- *  that renders WebGL in software its frames left the plots' requests waiting hundreds of
+/** While a slider moves, the 3D client draws a frame every SCENE_DRAG_FRAME_MS instead of every
+ *  display frame. Its iframe is same-origin, so it shares this page's thread: in a browser that
+ *  renders WebGL in software, its continuous frames left the plots' requests waiting hundreds of
  *  milliseconds. The scene stays on screen and catches up when the drag ends. */
 function sceneBudget() {
   const w = S.whatif;
   clearTimeout(w.dragEnd);
   w.dragEnd = setTimeout(() => setSceneFrames(false), DRAG_END_MS);
   setSceneFrames(true);
+}
+
+function setSceneFrames(slow) {
+  let win = null;
+  try { win = $("#scene")?.contentWindow; } catch { return; }
+  if (!win?.requestAnimationFrame) return;
+  try {
+    if (slow && !win.__apuRaf) {
+      const raf = win.requestAnimationFrame.bind(win);
+      win.__apuRaf = raf;
+      win.requestAnimationFrame = (cb) => win.setTimeout(() => raf(cb), SCENE_DRAG_FRAME_MS);
+    } else if (!slow && win.__apuRaf) {
+      win.requestAnimationFrame = win.__apuRaf;
+      delete win.__apuRaf;
+    }
+  } catch { /* the scene is not ours to slow (another origin): leave it */ }
 }
 
 function sliderRange(r, value) {
