@@ -57,8 +57,12 @@ def loop_system(
 ) -> ct.StateSpace:
     """``L = C(s) G(s)`` in state space: G = (A, B, c_theta, 0) from current to angle, C the PID.
 
-    States: the plant's, then the integral of the angle when ``ki > 0``.
+    States: the plant's, then the integral of the angle when ``ki > 0``. A gain schedule has no
+    one loop: pass its gains at the operating point (``controller.at(theta)``); a controller that
+    still holds a schedule is refused (its scalar gains are not the ones that act).
     """
+    if controller.schedule is not None:
+        raise ValueError("loop_system: a scheduled controller has no one loop; pass controller.at(theta)")
     n = A.shape[0]
     c = c_theta.reshape(1, n)
     cab = float((c @ B)[0, 0])  # the angle's direct response to the current (0 for this plant)

@@ -52,6 +52,21 @@ def test_too_little_gain_cannot_hold_the_unstable_plant(lin80):
     assert m["phase_margin_deg"] == pytest.approx(48.6, abs=0.3)
 
 
+def test_a_schedule_is_judged_by_its_gains_at_the_operating_point(lin80):
+    """The margins of a scheduled controller are those of its gains at the linearisation point;
+    the loop itself refuses a controller that still holds a schedule (its scalar gains do not act)."""
+    sched = Controller(
+        schedule=[
+            {"setpoint": "40 deg", "kp": 0.1e-3 / DEG, "kd": 0.115e-3 / DEG},
+            {"setpoint": "80 deg", "kp": 1.0e-3 / DEG, "kd": 0.115e-3 / DEG},
+        ]
+    )
+    at80 = Controller(kp=1.0e-3 / DEG, kd=0.115e-3 / DEG)
+    assert lin80.margins(sched) == lin80.margins(at80)
+    with pytest.raises(ValueError, match="controller.at"):
+        loop_margins(lin80.A, lin80.B, lin80.C[0], sched)
+
+
 def test_a_stable_plant_needs_no_encirclement():
     m = linearize(P, 50 * DEG).margins()
     assert m["open_loop_unstable"] == 0 and m["encirclements"] == 0 and m["stable"]
