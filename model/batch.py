@@ -86,15 +86,17 @@ def pool_map(
 EXTEND_UP_TO = 60.0  # s: a study extends a run still moving up to this (the server's default limit)
 
 
-def simulate_until_settled(params: ServoParams, sc: Scenario, extend_to: float = EXTEND_UP_TO) -> Any:
+def simulate_until_settled(
+    params: ServoParams, sc: Scenario, extend_to: float = EXTEND_UP_TO, *, series: bool = True
+) -> Any:
     """:func:`simulate`, and again with t_end doubled while a metric series is ``still_moving``
     (model.metrics) and the doubled t_end stays within ``extend_to``: a study reports a case's
     settling time once the run has settled, or that it did not. The result's ``scenario.t_end``
-    says how long it ran."""
-    r = simulate(params, sc)
+    says how long it ran. ``series=False``: only the metrics are wanted (:func:`simulate`)."""
+    r = simulate(params, sc, series=series)
     while any(m.reason == "still_moving" for m in r.metrics.values()) and 2 * sc.t_end <= extend_to:
         sc = sc.model_copy(update={"t_end": 2 * sc.t_end})
-        r = simulate(params, sc)
+        r = simulate(params, sc, series=series)
     return r
 
 
@@ -121,7 +123,7 @@ def run_cases(
         try:
             params = apply_case(base_p, case, hold)
             row.update({"d2": params.d2, "n": params.n} if "n" in hold else {})
-            r = simulate_until_settled(params, sc)
+            r = simulate_until_settled(params, sc, series=with_series)
             row.update(ok=True, error=None, t_end=r.scenario.t_end, **flat_metrics(r))
             if with_series:
                 row["series"] = {"t": r.t.tolist(), **{k: v.tolist() for k, v in r.series.items()}}

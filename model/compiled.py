@@ -410,6 +410,46 @@ def static_pressure(x1, P, iterations=80):
 
 
 @jit(inline="always")
+def gap_for_pressure(p2, P):
+    """Twin of :func:`model.flow.gap_for_pressure` (scalar; NaN outside the valve's range)."""
+    if not (P[I_P0] < p2 < P[I_P1]):
+        return math.nan
+    b = root_k(p2, P)
+    # Q2 per metre of the uncapped curtain, and the gap of the curtain law
+    unit = orifice_flow(
+        math.pi * P[I_D2] * 1e-6, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
+    ) / 1e-6  # fmt: skip
+    x1 = q_in(p2, P, b) / unit if unit != 0.0 else math.nan
+    if P[I_BORE] > 0.5:  # model.flow.gap_for_area, closed form
+        a = math.pi * P[I_D2] * x1
+        ab = math.pi * P[I_D2] ** 2 / 4.0
+        x1 = a * ab / math.sqrt(ab * ab - a * a) / (math.pi * P[I_D2]) if a < ab else math.nan
+    return x1 if math.isfinite(x1) else math.nan
+
+
+@jit(inline="always")
+def current_for_gap(x1, P):
+    """Twin of :func:`model.torque_motor.current_for_gap` (the rising branch; NaN out of 0..i_max)."""
+    a, b, c = P[I_TMA], P[I_TMB], P[I_TMC] - (P[I_LC0] - x1)
+    if abs(a) < 1e-300:
+        i = -c / b
+    else:
+        disc = b * b - 4.0 * a * c
+        i = (-b + math.sqrt(disc)) / (2.0 * a) if disc >= 0.0 else math.nan
+    if i >= -1e-12 and i <= P[I_IMAX] + 1e-12:
+        return min(max(i, 0.0), P[I_IMAX])
+    return math.nan
+
+
+@jit()
+def feedforward_into(ph, P, out):
+    """``out[j]`` = the current (A) whose static gap holds the pressure ``ph[j]``: twin of
+    ``current_for_gap(gap_for_pressure(ph))`` (NaN out of reach), element by element."""
+    for j in range(ph.shape[0]):
+        out[j] = current_for_gap(gap_for_pressure(ph[j], P), P)
+
+
+@jit(inline="always")
 def gap(i, P):
     """Twin of :func:`model.torque_motor.gap`."""
     return max(P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]), 0.0)
@@ -647,9 +687,10 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
 
 
 @jit()
-def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, out):
+def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, out, full=True):
     """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint,
-    with the changes ``CH`` in effect at each sample (``PW``, ``x``: work arrays)."""
+    with the changes ``CH`` in effect at each sample (``PW``, ``x``: work arrays). ``full=False``
+    fills only the rows the metrics read (current, theta), a study's run that keeps no series."""
     for k in range(t.shape[0]):
         P = params_at(t[k], t[k], P0, CH, PW)
         tau = P[I_TAUTM]
@@ -658,6 +699,10 @@ def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, o
         theta = interp(x[1], y_grid, th_grid)
         i_cmd, sp, _ = command_at(t[k], x, theta, P, th_grid, iff_grid, times, values)
         i_coil = x[4] if (tau > 0 or P[I_STUCK] > 0.5) else i_cmd
+        if not full:
+            out[3, k] = i_coil
+            out[4, k] = theta
+            continue
         x1 = gap(i_coil, P)
         f = piston_load(theta, P)
         b = root_k(x[0], P)
@@ -1056,7 +1101,7 @@ _EMPTY = np.zeros(1)
 
 def _ff_of_target(ctx: Any) -> float:
     """The feed-forward current of the target, the same for the whole run."""
-    return float(interp(float(ctx.sc.target), ctx.theta_grid, ctx.iff_grid))
+    return float(ctx.ff_of_target)
 
 
 def _tail_rows(ctx: Any) -> int:
@@ -1084,11 +1129,14 @@ def _shape_number(profile: Any) -> float:
     return 0.0 if profile is None else float(SHAPES.index(profile.shape))
 
 
+_FIELD_SLOTS = np.array([i for i, _ in _T.fields.values()], dtype=np.int64)
+_FIELD_READS = tuple((name, convert) for name, (_, convert) in _T.fields.items())
+
+
 def pack_params(p: ServoParams) -> np.ndarray:
     """The parameter part of ``P`` for a :class:`~model.params.ServoParams` (scenario part zero)."""
     P = np.zeros(N_P)
-    for name, (i, convert) in _T.fields.items():
-        P[i] = convert(getattr(p, name))
+    P[_FIELD_SLOTS] = [convert(getattr(p, name)) for name, convert in _FIELD_READS]
     derive_into(P)
     return P
 
@@ -1123,7 +1171,7 @@ class CompiledRun:
     ) -> None:
         sv = ctx.sc.solver
         self.P, self.times, self.values = ctx.packed
-        self.th, self.yg, self.iff = ctx.theta_grid, ctx.y_grid, ctx.iff_grid
+        self.th, self.yg, self.iff = ctx.theta_grid, ctx.y_grid, ctx.iff_table
         self.t_eval = np.ascontiguousarray(t_eval, dtype=float)
         self.X = np.empty((5, self.t_eval.size))
         self.x = np.array(x0, dtype=float)

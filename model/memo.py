@@ -18,6 +18,7 @@ but a field or a property (a method, a dump) is keyed on every field, as a plain
 from __future__ import annotations
 
 import functools
+import operator
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
@@ -53,6 +54,14 @@ class _Recorder:
         raise _Untracked(name)
 
 
+def _values_of(names: tuple[str, ...]) -> Callable[[Any], tuple[Any, ...]]:
+    """``p -> (p.a, p.b, ...)`` for ``names``, always a tuple (``operator.attrgetter`` in C)."""
+    get = operator.attrgetter(*names) if names else (lambda p: ())
+    if len(names) == 1:
+        return lambda p: (get(p),)
+    return get
+
+
 def by_reads(maxsize: int = 256) -> Callable[[Callable[..., R]], Callable[..., R]]:
     """Decorate ``fn(p, *args)`` (``p`` a frozen pydantic model, ``args`` hashable) with a cache of
     ``maxsize`` results keyed on ``args`` and the values of the fields of ``p`` that ``fn`` read.
@@ -68,15 +77,16 @@ def by_reads(maxsize: int = 256) -> Callable[[Callable[..., R]], Callable[..., R
     """
 
     def decorate(fn: Callable[..., R]) -> Callable[..., R]:
-        reads: list[tuple[str, ...]] = []  # the distinct read sets seen (one per path through fn)
+        # the distinct read sets seen (one per path through fn), each with its getter of the values
+        reads: list[tuple[tuple[str, ...], Callable[[Any], tuple[Any, ...]]]] = []
         cache: OrderedDict[tuple[Any, ...], R] = OrderedDict()
         lock = threading.Lock()
 
         @functools.wraps(fn)
         def cached(p: BaseModel, *args: Any) -> R:
             with lock:
-                for names in reads:
-                    key = (names, args, tuple(getattr(p, n) for n in names))
+                for names, values in reads:
+                    key = (names, args, values(p))
                     if key in cache:
                         cache.move_to_end(key)
                         return cache[key]
@@ -88,9 +98,9 @@ def by_reads(maxsize: int = 256) -> Callable[[Callable[..., R]], Callable[..., R
                 out = fn(p, *args)
                 names = tuple(type(p).model_fields)
             with lock:
-                if names not in reads:
-                    reads.append(names)
-                cache[(names, args, tuple(getattr(p, n) for n in names))] = out
+                if names not in (r[0] for r in reads):
+                    reads.append((names, _values_of(names)))
+                cache[(names, args, _values_of(names)(p))] = out
                 while len(cache) > maxsize:
                     cache.popitem(last=False)
             return out

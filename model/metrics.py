@@ -138,23 +138,81 @@ _LEVELS = np.array([0.1, 0.632, 0.9])
 _BANDS = np.array([0.02, 0.05])
 
 
+@njit(cache=True)
+def _tail(t: np.ndarray, y: np.ndarray, band: float) -> tuple:  # type: ignore[type-arg]
+    """The sample work of :func:`_unsettled` in one compiled pass over the run's second half.
+
+    Returns (exits from the band ``|y - y[-1]| > band`` in the second half, its min, its max, the
+    mean time between upward crossings of their middle (NaN with fewer than two), the
+    least-squares slope of y over the last 10 % of the run (0 with fewer than two samples)).
+    """
+    n = y.shape[0]
+    span = t[n - 1] - t[0]
+    h = 0  # the second half: t >= t[0] + span / 2
+    while h < n and not t[h] >= t[0] + 0.5 * span:
+        h += 1
+    exits = 0
+    lo, hi = np.inf, -np.inf
+    for j in range(h, n):
+        lo = min(lo, y[j])
+        hi = max(hi, y[j])
+        if j > h and not abs(y[j - 1] - y[n - 1]) > band and abs(y[j] - y[n - 1]) > band:
+            exits += 1
+    mid = 0.5 * (lo + hi)
+    first, last, ups = np.nan, np.nan, 0
+    for j in range(h, n - 1):
+        if y[j] < mid and y[j + 1] >= mid:
+            if ups == 0:
+                first = t[j]
+            last = t[j]
+            ups += 1
+    period = (last - first) / (ups - 1) if ups >= 2 else np.nan
+    m = 0  # the last 10 %: t >= t[-1] - span / 10
+    tm, ym = 0.0, 0.0
+    for j in range(n):
+        if t[j] >= t[n - 1] - 0.1 * span:
+            m += 1
+            tm += t[j]
+            ym += y[j]
+    rate = 0.0
+    if m >= 2:
+        tm, ym = tm / m, ym / m
+        stt, sty = 0.0, 0.0
+        for j in range(n):
+            if t[j] >= t[n - 1] - 0.1 * span:
+                stt += (t[j] - tm) * (t[j] - tm)
+                sty += (t[j] - tm) * (y[j] - ym)
+        rate = sty / stt if stt > 0.0 else 0.0
+    return exits, lo, hi, period, rate
+
+
 def _scan_now(t: np.ndarray, y: np.ndarray) -> tuple:  # type: ignore[type-arg]
     """:func:`_scan`, compiled once this process has it (:func:`warm_up`), else its Python form
     (the same loop, milliseconds): metrics never wait for a compile."""
-    if _scan.signatures:
+    if _scan.overloads:  # (cheaper to ask than .signatures)
         return _scan(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
     with np.errstate(divide="ignore", invalid="ignore"):
         return _scan.py_func(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
 
 
+def _tail_now(t: np.ndarray, y: np.ndarray, band: float) -> tuple:  # type: ignore[type-arg]
+    """:func:`_tail`, compiled once this process has it, else its Python form."""
+    if _tail.overloads:
+        return _tail(t, y, band)  # type: ignore[no-any-return]
+    return _tail.py_func(t, y, band)  # type: ignore[no-any-return]
+
+
 def compiled_ready() -> bool:
-    """Whether this process has :func:`_scan` compiled (or loaded), so metrics take the fast pass."""
-    return bool(_scan.signatures)
+    """Whether this process has :func:`_scan` and :func:`_tail` compiled (or loaded), so metrics
+    take the fast pass."""
+    return bool(_scan.overloads and _tail.overloads)
 
 
 def warm_up() -> None:
-    """Compile :func:`_scan` (or load it from numba's disk cache)."""
-    _scan(np.array([0.0, 1.0]), np.array([0.0, 1.0]), _LEVELS, _BANDS)
+    """Compile :func:`_scan` and :func:`_tail` (or load them from numba's disk cache)."""
+    t = np.array([0.0, 1.0])
+    _scan(t, t, _LEVELS, _BANDS)
+    _tail(t, t, 0.02)
 
 
 def _opt(x: float) -> float | None:
@@ -216,22 +274,13 @@ def _unsettled(
 
     ``late``: the signal enters its 2 % band only within the last 5 % of the run.
     """
-    span = t[-1] - t[0]
     band = BAND_SETTLED * scale
-    second = y[t >= t[0] + 0.5 * span]
-    outside = np.abs(second - y[-1]) > band
-    exits = int(np.count_nonzero(~outside[:-1] & outside[1:]))
+    exits, lo, hi, period, rate = _tail_now(t, y, band)
     if exits >= 2:
-        lo, hi = float(second.min()), float(second.max())
-        mid = 0.5 * (lo + hi)
-        t2 = t[t >= t[0] + 0.5 * span]
-        up = np.nonzero((second[:-1] < mid) & (second[1:] >= mid))[0]
-        period = float(np.mean(np.diff(t2[up]))) if up.size >= 2 else None
-        return "limit_cycle", {"min": lo, "max": hi, "amplitude": 0.5 * (hi - lo), "period": period}
-    last = t >= t[-1] - 0.1 * span
-    rate = float(np.polyfit(t[last], y[last], 1)[0]) if np.count_nonzero(last) >= 2 else 0.0
-    if late or abs(rate) * 0.1 * span > band:
-        return "still_moving", {"rate": rate}
+        amplitude = 0.5 * (hi - lo)
+        return "limit_cycle", {"min": lo, "max": hi, "amplitude": amplitude, "period": _opt(period)}
+    if late or abs(rate) * 0.1 * (t[-1] - t[0]) > band:
+        return "still_moving", {"rate": float(rate)}
     return None, None
 
 

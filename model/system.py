@@ -94,7 +94,7 @@ class Context:
     stroke: float
     theta_grid: np.ndarray
     y_grid: np.ndarray
-    iff_grid: np.ndarray
+    ff: FeedForward
     f_static: float
     i_ff_target: float
     fault: FaultInputs = HEALTHY_INPUTS  # the faults' plant inputs in effect (model.faults)
@@ -103,9 +103,29 @@ class Context:
         """Plate opening for stroke y (interpolated linkage inverse, exact at the table points)."""
         return np.interp(y, self.y_grid, self.theta_grid)
 
+    @property
+    def iff_grid(self) -> np.ndarray:
+        """The feed-forward table over :attr:`theta_grid` (built on first use)."""
+        return self.ff.grid
+
+    @property
+    def iff_table(self) -> np.ndarray:
+        """The table the compiled path is given: :attr:`iff_grid` where the law's setpoint moves;
+        a placeholder for a law with a target, whose feed-forward is the one number
+        :attr:`ff_of_target` (the compiled law never reads the table then)."""
+        return _NO_TABLE if self.sc.law.has_target else self.ff.grid
+
+    @property
+    def ff_of_target(self) -> float:
+        """The table's feed-forward at the target, ``interp(target, theta_grid, iff_grid)``."""
+        return self.ff.at_target(float(self.sc.target))[0]
+
     def feedforward(self, theta_sp: Any) -> Any:
-        """Static current (A) holding theta_sp; clipped to 0..i_max where out of reach."""
-        return np.interp(theta_sp, self.theta_grid, self.iff_grid)
+        """Static current (A) holding theta_sp, from the table; clipped to 0..i_max where out of
+        reach. A law with a target holds its setpoint there: :attr:`ff_of_target`."""
+        if self.sc.law.has_target:
+            return np.full_like(np.asarray(theta_sp, dtype=float), self.ff_of_target)
+        return np.interp(theta_sp, self.theta_grid, self.ff.grid)
 
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -208,7 +228,8 @@ def _profile_rate(pr: Profile, t: float) -> float:
 
 def _compiled_ready() -> bool:
     """Whether this process has the compiled twins that the tables use (compiled or loaded)."""
-    return bool(compiled.static_pressure.signatures and compiled.derive_into.signatures)
+    twins = (compiled.static_pressure, compiled.feedforward_into, compiled.derive_into)
+    return all(f.overloads for f in twins)
 
 
 def _static_p(x1: float, p: ServoParams, fast: bool) -> float:
@@ -228,7 +249,8 @@ def _tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, 
     or interactive run with the same parameters skips them. The part that depends on the
     mechanics alone (:func:`_linkage_tables`) is cached on the fields it reads, so a study that
     changes the supply, the temperature or the orifices builds only the flow part again. The
-    arrays are read-only.
+    arrays are read-only. A run builds the feed-forward table only when its law reads it
+    (:class:`FeedForward`).
     """
     return _tables_of(p, _compiled_ready())
 
@@ -246,15 +268,40 @@ def _linkage_tables(p: ServoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     return theta_grid, y_grid, ph, p.stroke_eff
 
 
+def _p_lo(p: ServoParams, fast: bool) -> float:
+    """p2 at 0 mA (the lowest pressure the valve gives)."""
+    return _static_p(float(gap(0.0, p)), p, fast)
+
+
+def _ff_raw(ph: np.ndarray, p: ServoParams, fast: bool) -> np.ndarray:
+    """The current (A) that holds each pressure of ``ph`` statically (Eq. 1 of the gap of
+    Q1 = Q2; NaN out of reach): the compiled twin once it is in this process (microseconds, where
+    numpy's many small operations cost a tenth of a millisecond for a few points), else the
+    reference. The twin works element by element, so a few points give exactly the table's
+    values there."""
+    if fast:
+        out = np.empty(ph.shape)
+        # a writable copy: one compiled signature for the tables' read-only arrays and any other
+        compiled.feedforward_into(np.array(ph, dtype=float), compiled._pack_params_cached(p), out)
+        return out
+    return np.asarray(current_for_gap(gap_for_pressure(ph, p), p), dtype=float)
+
+
+def _ff_values(ph: np.ndarray, p: ServoParams, fast: bool) -> np.ndarray:
+    """The feed-forward current at holding pressures ``ph``, element by element (:func:`_ff_raw`),
+    clipped to 0 mA below the valve's reach (the nozzle cannot vent enough) and to i_max above it."""
+    raw = _ff_raw(ph, p, fast)
+    if not np.isnan(raw).any():
+        return raw
+    return np.where(np.isnan(raw), np.where(ph <= _p_lo(p, fast), 0.0, p.i_max), raw)
+
+
 @lru_cache(maxsize=256)
 def _tables_of(p: ServoParams, fast: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
     theta_grid, y_grid, ph, stroke = _linkage_tables(p)
-    raw = current_for_gap(gap_for_pressure(ph, p), p)  # feedforward_current over the grid
-    # out of reach below (the nozzle cannot vent enough: 0 mA) or above (i_max)
-    p_lo = _static_p(float(gap(0.0, p)), p, fast)
-    iff = np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
+    iff = _ff_values(ph, p, fast)  # feedforward_current over the grid, clipped
     iff.flags.writeable = False
-    return theta_grid, y_grid, iff, p_lo, stroke, float(static_friction(p))
+    return theta_grid, y_grid, iff, _p_lo(p, fast), stroke, float(static_friction(p))
 
 
 @by_reads(maxsize=1024)
@@ -262,24 +309,77 @@ def _holding_at(p: ServoParams, theta: float) -> float:
     return float(holding_pressure(theta, p))
 
 
-@lru_cache(maxsize=1024)
-def _ff_target(p: ServoParams, target: float) -> float:
-    # feedforward_current(target, p), with the holding pressure cached on the mechanics
-    return float(current_for_gap(gap_for_pressure(_holding_at(p, target), p), p))
+_NO_TABLE = np.zeros(2)  # the table argument of a compiled law that does not read it
+_NO_TABLE.flags.writeable = False
+
+
+class FeedForward:
+    """The feed-forward current of one run's parameters, built only as far as the law reads it.
+
+    A law with a target (a step) holds one setpoint, so it needs the table's value there and the
+    exact current of the target, not the 2001-point table: :meth:`at_target` computes both from
+    the two table points around the target and the target itself (the same functions, element
+    by element, as the table; tested equal), a few tenths of a millisecond less for every case
+    of a study whose cases change the flow. A law whose setpoint moves reads :attr:`grid`.
+    """
+
+    __slots__ = ("_at", "_grid", "fast", "p", "ph", "theta_grid")
+
+    def __init__(self, p: ServoParams, theta_grid: np.ndarray, ph: np.ndarray, fast: bool) -> None:
+        self.p, self.theta_grid, self.ph, self.fast = p, theta_grid, ph, fast
+        self._grid: np.ndarray | None = None
+        self._at: dict[float, tuple[float, float]] = {}
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The current (A) at each point of the opening grid, clipped to 0..i_max (read-only)."""
+        if self._grid is None:
+            self._grid = _tables_of(self.p, self.fast)[2]
+        return self._grid
+
+    def at_target(self, target: float) -> tuple[float, float]:
+        """``(interp(target, theta_grid, grid), feedforward_current(target))``: the table's value
+        at the target (the compiled path's feed-forward) and the exact current that holds it
+        (NaN out of reach)."""
+        out = self._at.get(target)
+        if out is None:
+            p, tg = self.p, self.theta_grid
+            j = min(max(int(np.searchsorted(tg, target, side="right")) - 1, 0), tg.size - 2)
+            # one pass over the two table points and the target: the chain is element by element
+            ph = np.array([self.ph[j], self.ph[j + 1], _holding_at(p, target)])
+            raw = _ff_raw(ph, p, self.fast)
+            near = raw[:2]
+            if self._grid is not None:
+                near = self._grid[j : j + 2]
+            elif np.isnan(near).any():
+                near = np.where(np.isnan(near), np.where(ph[:2] <= _p_lo(p, self.fast), 0.0, p.i_max), near)
+            out = self._at[target] = (float(np.interp(target, tg[j : j + 2], near)), float(raw[2]))
+        return out
+
+
+@lru_cache(maxsize=256)
+def _feed_forward(p: ServoParams, fast: bool) -> FeedForward:
+    """One :class:`FeedForward` per parameter set (a repeated run reuses what it built)."""
+    theta_grid, _y, ph, _stroke = _linkage_tables(p)
+    return FeedForward(p, theta_grid, ph, fast)
 
 
 def make_context(p: ServoParams, sc: Scenario) -> Context:
     """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
+    fast = _compiled_ready()
     try:
-        theta_grid, y_grid, iff, p_lo, stroke, f_static = _tables(p)
+        theta_grid, y_grid, _ph, stroke = _linkage_tables(p)
     except ValueError as exc:
         raise ModelError(str(exc)) from None
+    ff = _feed_forward(p, fast)
+    if not sc.law.has_target:
+        ff.grid  # noqa: B018 (a moving setpoint reads the whole table)
     i_target = float("nan")
     if sc.law.has_target:
-        i_target = _ff_target(p, float(sc.target))
+        i_target = ff.at_target(float(sc.target))[1]
         if np.isnan(i_target):
             p_hold = float(holding_pressure(sc.target, p))
-            p_hi = _static_p(float(gap(p.i_max, p)), p, _compiled_ready())
+            p_lo, p_hi = _p_lo(p, fast), _static_p(float(gap(p.i_max, p)), p, fast)
             tdeg = np.rad2deg(sc.target)
             raise ModelError(
                 f"target = {tdeg:g} deg cannot be held within 0 .. {p.i_max * 1e3:g} mA: it needs "
@@ -291,7 +391,7 @@ def make_context(p: ServoParams, sc: Scenario) -> Context:
             check_targets(f, p)
         except ValueError as exc:
             raise ModelError(str(exc)) from None
-    return Context(p, sc, stroke, theta_grid, y_grid, iff, f_static, i_target)
+    return Context(p, sc, stroke, theta_grid, y_grid, ff, float(static_friction(p)), i_target)
 
 
 # --- the command laws (model.kinds.LAWS): each gives the setpoint (rad, NaN for none) and the
@@ -878,9 +978,11 @@ def warm_up() -> None:
     from .metrics import warm_up as metrics_warm_up
 
     p = ServoParams()
-    # the twins the reference path uses too once they are here (the tables' static pressure, the
-    # metrics' scan): until then it runs their Python forms, so it never waits for a compile
+    # the twins the reference path uses too once they are here (the tables' static pressure and
+    # feed-forward, the metrics' scans): until then it runs their Python forms, so it never
+    # waits for a compile
     compiled.static_pressure(float(gap(0.0, p)), compiled.pack_params(p))
+    compiled.feedforward_into(np.array([p.p1 * 0.9]), compiled.pack_params(p), np.empty(1))
     metrics_warm_up()
     simulate(p, Scenario(kind="angle_step", t_end=0.05))
 
@@ -936,24 +1038,33 @@ def _series(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]
     }
 
 
-def series_compiled(t: np.ndarray, X: np.ndarray, ctx: Context) -> dict[str, np.ndarray]:
-    """:func:`series_of` by its compiled twin (the same series, tested against it)."""
+def series_compiled(
+    t: np.ndarray, X: np.ndarray, ctx: Context, *, full: bool = True
+) -> dict[str, np.ndarray]:
+    """:func:`series_of` by its compiled twin (the same series, tested against it). ``full=False``:
+    only the series the metrics read (:data:`METRIC_READS`), the same numbers."""
     P, times, values = ctx.packed
     out = np.empty((8, t.size))
     compiled.series_into(
         np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P, np.empty_like(P),
-        ctx.packed_schedule[0], ctx.theta_grid, ctx.y_grid, ctx.iff_grid, times, values, np.empty(5), out,
+        ctx.packed_schedule[0], ctx.theta_grid, ctx.y_grid, ctx.iff_table, times, values, np.empty(5), out,
+        full,
     )  # fmt: skip
     q1, q2, x1, current, theta, f, m, sp = out
+    if not full:
+        return {"p2": X[0], "current": current, "y": X[1], "v": X[2], "theta": theta}
     return {
         "p2": X[0], "Q1": q1, "Q2": q2, "gap": x1, "current": current, "y": X[1], "v": X[2],
         "theta": theta, "F": f, "M": m, "setpoint": sp,
     }  # fmt: skip
 
 
+METRIC_READS = ("p2", "current", "y", "v", "theta")  # what run_metrics and _check_finite read
+
+
 def _check_finite(series: dict[str, np.ndarray]) -> None:
     """Never NaN silently: a run whose states left the finite numbers is an error."""
-    if not all(np.all(np.isfinite(series[k])) for k in ("p2", "y", "v")):
+    if not all(np.isfinite(series[k]).all() for k in ("p2", "y", "v")):
         raise ModelError("the run produced non-finite values; check the parameters and tolerances")
 
 
@@ -1007,8 +1118,13 @@ class Simulation:
             self._x.append(X)
             yield {"t": t, **series}
 
-    def result(self) -> SimResult:
-        """The whole run (integrating whatever has not been consumed yet), with metrics."""
+    def result(self, *, series: bool = True) -> SimResult:
+        """The whole run (integrating whatever has not been consumed yet), with metrics.
+
+        ``series=False`` is for a study that keeps only the metrics: on the compiled path the
+        result's series are only those the metrics read (:data:`METRIC_READS`); the metrics are
+        the same numbers.
+        """
         if not self._started:
             # nobody streams: one chunk (the samples are the same, see integrate_iter_compiled)
             self._started = True
@@ -1016,14 +1132,19 @@ class Simulation:
         for t, X in self._iter:
             self._t.append(t)
             self._x.append(X)
-        t = np.concatenate(self._t)
-        X = np.concatenate(self._x, axis=1)
-        series = with_derived((series_compiled if self._compiled else series_of)(t, X, self.ctx), self.params)
-        _check_finite(series)
-        metrics = run_metrics(t, series, self.ctx)
+        t = np.concatenate(self._t) if len(self._t) != 1 else self._t[0]
+        X = np.concatenate(self._x, axis=1) if len(self._x) != 1 else self._x[0]
+        if self._compiled and not series:
+            out = series_compiled(t, X, self.ctx, full=False)
+        elif self._compiled:
+            out = with_derived(series_compiled(t, X, self.ctx), self.params)
+        else:
+            out = with_derived(series_of(t, X, self.ctx), self.params)
+        _check_finite(out)
+        metrics = run_metrics(t, out, self.ctx)
         return SimResult(
             t=t,
-            series=series,
+            series=out,
             metrics=metrics,
             params=self.params,
             scenario=self.scenario,
@@ -1072,6 +1193,7 @@ def simulate(
     n_points: int | None = None,
     dt: float | None = None,
     t_eval: Any = None,
+    series: bool = True,
 ) -> SimResult:
     """Simulate the servo valve.
 
@@ -1084,6 +1206,9 @@ def simulate(
     n_points, dt, t_eval : optional
         The output grid: ``n_points`` samples over 0..t_end (default 601), a step ``dt``, or
         explicit times (increasing, from 0).
+    series : bool
+        ``False`` for a study that keeps only the metrics: the result holds only the series the
+        metrics read (:data:`METRIC_READS`, on the compiled path), at less cost.
 
     Returns
     -------
@@ -1102,4 +1227,4 @@ def simulate(
     >>> round(r.metrics["p2"].settling_time_2pct, 2)
     0.63
     """
-    return Simulation(params, scenario, n_points=n_points, dt=dt, t_eval=t_eval).result()
+    return Simulation(params, scenario, n_points=n_points, dt=dt, t_eval=t_eval).result(series=series)

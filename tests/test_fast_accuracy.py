@@ -360,3 +360,58 @@ def test_fast_path_matches_tight_reference_under_options(name):
     p = OPTIONS[name]
     sc = Scenario(kind="feedforward_step", target="80 deg", t_end=3.0)
     _assert_close(simulate(p, sc), _reference(p, sc, "Radau"))
+
+
+@pytest.mark.parametrize(
+    "p",
+    [*PRESETS, ServoParams(d1="0.25 mm", d2="0.175 mm"), ServoParams(p1="300 kPa"), ServoParams(p1="150 kPa")],
+)
+def test_feedforward_twin(p):
+    """The compiled feed-forward chain (gap of Q1 = Q2, then Eq. 1) against the reference, NaN
+    where the reference has NaN (out of the valve's reach)."""
+    from model.actuator import holding_pressure
+    from model.system import feedforward_current
+
+    th = np.linspace(0.0, p.theta_max, 401)
+    want = feedforward_current(th, p)
+    got = np.empty(th.size)
+    C.feedforward_into(np.asarray(holding_pressure(th, p), dtype=float), C.pack_params(p), got)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    np.testing.assert_allclose(got, want, rtol=REL, atol=1e-15)
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["compiled", "reference"])
+@pytest.mark.parametrize(
+    "p", [*PRESETS, ServoParams(d1="0.6 mm"), ServoParams(p1="150 kPa"), ServoParams(T2="450 K")]
+)
+def test_the_feedforward_at_a_target_is_the_tables_value_there(p, fast):
+    """A law with a target builds no 2001-point table: its feed-forward, from the two table
+    points around the target, equals the table's interpolation bit for bit (clipped points
+    included), and its exact current equals the component chain's."""
+    from model.system import FeedForward, _linkage_tables, _tables_of, feedforward_current
+
+    theta_grid, _y, ph, _stroke = _linkage_tables(p)
+    table = _tables_of(p, fast)[2]
+    rng = np.random.default_rng(7)
+    for target in [0.0, float(p.theta_max), *theta_grid[[1, 1000, 1999]], *rng.uniform(0, p.theta_max, 40)]:
+        near, exact = FeedForward(p, theta_grid, ph, fast).at_target(float(target))
+        assert near == float(np.interp(target, theta_grid, table))
+        want = float(feedforward_current(target, p))
+        assert (math.isnan(exact) and math.isnan(want)) or exact == pytest.approx(want, rel=REL)
+
+
+def test_a_run_keeping_only_its_metrics_gives_the_same_metrics():
+    """``simulate(..., series=False)``, as a study runs each case: the same metrics, and the
+    series the metrics read equal those of the whole run."""
+    from model.system import METRIC_READS
+
+    for sc in (
+        Scenario(kind="angle_step", target="80 deg", t_end=2.0),
+        Scenario(kind="feedforward_step", target="50 deg", t_end=2.0),
+        Scenario(kind="profile", profile={"of": "setpoint", "shape": "sine", "offset": 0.8, "amplitude": 0.2}),
+    ):
+        whole, lean = simulate(ServoParams(), sc), simulate(ServoParams(), sc, series=False)
+        assert lean.metrics == whole.metrics
+        assert set(lean.series) == set(METRIC_READS)
+        for k in METRIC_READS:
+            np.testing.assert_array_equal(lean[k], whole[k])

@@ -206,3 +206,37 @@ def test_the_scan_compiled_and_in_python_agree():
     assert slow[0] == fast[0]
     for a, b in zip(slow[1:], fast[1:], strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "y_of",
+    [
+        lambda t: 1 - np.exp(-3 * t),  # settles
+        lambda t: 1 + 0.3 * np.sin(9 * t),  # a limit cycle
+        lambda t: 0.2 * t,  # still moving
+    ],
+    ids=["settles", "limit_cycle", "still_moving"],
+)
+def test_the_tail_compiled_and_in_python_agree_with_numpy(y_of):
+    """The second-half analysis of ``_unsettled`` (one compiled pass) against its Python form and
+    against the numpy expressions it replaced (the band exits, min and max, the period of the
+    upward crossings of their middle, the least-squares slope of the last 10 %)."""
+    from model.metrics import _tail
+
+    t = np.linspace(0, 3, 601)
+    y = y_of(t)
+    band = 0.02
+    fast, slow = _tail(t, y, band), _tail.py_func(t, y, band)
+    np.testing.assert_allclose(np.array(fast, dtype=float), np.array(slow, dtype=float), rtol=1e-12, equal_nan=True)
+    second, t2 = y[t >= 1.5], t[t >= 1.5]
+    outside = np.abs(second - y[-1]) > band
+    assert fast[0] == int(np.count_nonzero(~outside[:-1] & outside[1:]))
+    assert (fast[1], fast[2]) == (second.min(), second.max())
+    mid = 0.5 * (second.min() + second.max())
+    up = np.nonzero((second[:-1] < mid) & (second[1:] >= mid))[0]
+    if up.size >= 2:
+        assert fast[3] == pytest.approx(np.mean(np.diff(t2[up])), rel=1e-12)
+    else:
+        assert np.isnan(fast[3])
+    last = t >= t[-1] - 0.3
+    assert fast[4] == pytest.approx(np.polyfit(t[last], y[last], 1)[0], rel=1e-9, abs=1e-12)

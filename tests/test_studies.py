@@ -133,7 +133,7 @@ def _fresh_tables():
     """Empty every table cache, so that the next run builds its tables from nothing."""
     from model import system
 
-    for f in (system._tables_of, system._linkage_tables, system._ff_target, system._holding_at):
+    for f in (system._tables_of, system._linkage_tables, system._feed_forward, system._holding_at):
         f.cache_clear()
 
 
