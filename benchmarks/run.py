@@ -55,11 +55,14 @@ def bench_single(args: argparse.Namespace) -> None:
     from model import Scenario, ServoParams, simulate
     from model.metrics import step_metrics
     from model.results import METRIC_SERIES
-    from model.system import Context, integrate_iter_compiled, make_context, series_of, time_grid
+    from model.system import Context, integrate_iter_compiled, make_context, series_of, time_grid, warm_up
 
     from .baseline import CompiledRhsModel, check_against_model, run_baseline
 
     print("\n[single] paper preset, 3 s, rtol 1e-6, atol 1 Pa / 1e-7 m / 1e-6 m/s (median of repeats)")
+    # every compiled twin in this process, as a server or a batch worker has them (until then the
+    # tables and the metrics run their Python forms, which a server uses while it compiles)
+    warm_up()
     p = ServoParams()
     for kind in ("feedforward_step", "angle_step"):
         sc = Scenario(kind=kind, target="80 deg", t_end=3.0)
@@ -317,7 +320,12 @@ def bench_dask(args: argparse.Namespace) -> None:
         cpu = sum(cpu1[w] - cpu0[w] for w in cpu1)
         done, ok, in_tasks = sum(r[0] for r in res), sum(r[1] for r in res), sum(r[2] for r in res)
         per_case = cpu / done
-        verdict = f"{'met' if per_case <= 1e-3 else 'NOT met'} (<= 1 ms); "
+        # the figures: at most 1 ms a case against 0.7 ms for a warm run in process, a
+        # ratio of 1.43 that a machine of another speed can check in the same run
+        verdict = (
+            f"{'met' if per_case <= 1e-3 else 'NOT met'} (<= 1 ms); against the warm run "
+            f"{'met' if per_case / base_cpu <= 1 / 0.7 else 'NOT met'} (<= 1.43x); "
+        )
         row(
             f"dask {workers} worker(s): {done:,} cases ({ok:,} ok), CPU per case",
             f"{per_case * 1e3:.2f} ms",
