@@ -1159,10 +1159,10 @@ def run_metrics(t: FloatArray, series: dict[str, FloatArray], ctx: Context) -> d
     a target inside the travel, the plate ending ``on_stop`` (for y and theta; p2 settles on its
     own)."""
     sc, p = ctx.sc, ctx.p
-    last = t >= t[-1] - 0.1 * (t[-1] - t[0])
-    i = series["current"][last]
+    # the last 10 % of the run (t increases: the samples from the first at or past its start)
+    i = series["current"][int(np.searchsorted(t, t[-1] - 0.1 * (t[-1] - t[0]), side="left")) :]
     tol = 1e-9 * p.i_max
-    saturated = bool(np.all(i <= tol) or np.all(i >= p.i_max - tol))
+    saturated = bool(i.max() <= tol or i.min() >= p.i_max - tol)
     y_end = float(series["y"][-1])
     on_stop = (
         sc.law.has_target
