@@ -364,7 +364,12 @@ def test_fast_path_matches_tight_reference_under_options(name):
 
 @pytest.mark.parametrize(
     "p",
-    [*PRESETS, ServoParams(d1="0.25 mm", d2="0.175 mm"), ServoParams(p1="300 kPa"), ServoParams(p1="150 kPa")],
+    [
+        *PRESETS,
+        ServoParams(d1="0.25 mm", d2="0.175 mm"),
+        ServoParams(p1="300 kPa"),
+        ServoParams(p1="150 kPa"),
+    ],
 )
 def test_feedforward_twin(p):
     """The compiled feed-forward chain (gap of Q1 = Q2, then Eq. 1) against the reference, NaN
@@ -408,7 +413,9 @@ def test_a_run_keeping_only_its_metrics_gives_the_same_metrics():
     for sc in (
         Scenario(kind="angle_step", target="80 deg", t_end=2.0),
         Scenario(kind="feedforward_step", target="50 deg", t_end=2.0),
-        Scenario(kind="profile", profile={"of": "setpoint", "shape": "sine", "offset": 0.8, "amplitude": 0.2}),
+        Scenario(
+            kind="profile", profile={"of": "setpoint", "shape": "sine", "offset": 0.8, "amplitude": 0.2}
+        ),
     ):
         whole, lean = simulate(ServoParams(), sc), simulate(ServoParams(), sc, series=False)
         assert lean.metrics == whole.metrics

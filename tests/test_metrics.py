@@ -227,7 +227,9 @@ def test_the_tail_compiled_and_in_python_agree_with_numpy(y_of):
     y = y_of(t)
     band = 0.02
     fast, slow = _tail(t, y, band), _tail.py_func(t, y, band)
-    np.testing.assert_allclose(np.array(fast, dtype=float), np.array(slow, dtype=float), rtol=1e-12, equal_nan=True)
+    np.testing.assert_allclose(
+        np.array(fast, dtype=float), np.array(slow, dtype=float), rtol=1e-12, equal_nan=True
+    )
     second, t2 = y[t >= 1.5], t[t >= 1.5]
     outside = np.abs(second - y[-1]) > band
     assert fast[0] == int(np.count_nonzero(~outside[:-1] & outside[1:]))

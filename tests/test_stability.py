@@ -63,7 +63,7 @@ def test_a_schedule_is_judged_by_its_gains_at_the_operating_point(lin80):
     )
     at80 = Controller(kp=1.0e-3 / DEG, kd=0.115e-3 / DEG)
     assert lin80.margins(sched) == lin80.margins(at80)
-    with pytest.raises(ValueError, match="controller.at"):
+    with pytest.raises(ValueError, match=r"controller\.at"):
         loop_margins(lin80.A, lin80.B, lin80.C[0], sched)
 
 
