@@ -275,10 +275,10 @@ def _p_lo(p: ServoParams, fast: bool) -> float:
 
 def _ff_raw(ph: np.ndarray, p: ServoParams, fast: bool) -> np.ndarray:
     """The current (A) that holds each pressure of ``ph`` statically (Eq. 1 of the gap of
-    Q1 = Q2; NaN out of reach): the compiled twin once it is in this process (microseconds, where
-    numpy's many small operations cost a tenth of a millisecond for a few points), else the
-    reference. The twin works element by element, so a few points give exactly the table's
-    values there."""
+    Q1 = Q2; NaN out of reach, which :func:`_clipped` clips): the compiled twin once it is in this
+    process (microseconds, where numpy's many small operations cost a tenth of a millisecond for a
+    few points), else the reference. The twin works element by element, so a few points give
+    exactly the table's values there."""
     if fast:
         out = np.empty(ph.shape)
         # a writable copy: one compiled signature for the tables' read-only arrays and any other
@@ -287,21 +287,25 @@ def _ff_raw(ph: np.ndarray, p: ServoParams, fast: bool) -> np.ndarray:
     return np.asarray(current_for_gap(gap_for_pressure(ph, p), p), dtype=float)
 
 
-def _ff_values(ph: np.ndarray, p: ServoParams, fast: bool) -> np.ndarray:
-    """The feed-forward current at holding pressures ``ph``, element by element (:func:`_ff_raw`),
-    clipped to 0 mA below the valve's reach (the nozzle cannot vent enough) and to i_max above it."""
-    raw = _ff_raw(ph, p, fast)
+def _clipped(
+    raw: np.ndarray, ph: np.ndarray, p: ServoParams, fast: bool, p_lo: float | None = None
+) -> np.ndarray:
+    """The feed-forward currents ``raw`` at holding pressures ``ph`` (:func:`_ff_raw`) with the
+    out-of-reach points clipped: 0 mA below the valve's reach (the nozzle cannot vent enough),
+    i_max above it. ``p_lo`` (p2 at 0 mA) is computed only if a point needs it and it is not given."""
     if not np.isnan(raw).any():
         return raw
-    return np.where(np.isnan(raw), np.where(ph <= _p_lo(p, fast), 0.0, p.i_max), raw)
+    p_lo = _p_lo(p, fast) if p_lo is None else p_lo
+    return np.where(np.isnan(raw), np.where(ph <= p_lo, 0.0, p.i_max), raw)
 
 
 @lru_cache(maxsize=256)
 def _tables_of(p: ServoParams, fast: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
     theta_grid, y_grid, ph, stroke = _linkage_tables(p)
-    iff = _ff_values(ph, p, fast)  # feedforward_current over the grid, clipped
+    p_lo = _p_lo(p, fast)
+    iff = _clipped(_ff_raw(ph, p, fast), ph, p, fast, p_lo)  # feedforward_current over the grid
     iff.flags.writeable = False
-    return theta_grid, y_grid, iff, _p_lo(p, fast), stroke, float(static_friction(p))
+    return theta_grid, y_grid, iff, p_lo, stroke, float(static_friction(p))
 
 
 @by_reads(maxsize=1024)
@@ -348,11 +352,8 @@ class FeedForward:
             # one pass over the two table points and the target: the chain is element by element
             ph = np.array([self.ph[j], self.ph[j + 1], _holding_at(p, target)])
             raw = _ff_raw(ph, p, self.fast)
-            near = raw[:2]
-            if self._grid is not None:
-                near = self._grid[j : j + 2]
-            elif np.isnan(near).any():
-                near = np.where(np.isnan(near), np.where(ph[:2] <= _p_lo(p, self.fast), 0.0, p.i_max), near)
+            grid = self._grid
+            near = grid[j : j + 2] if grid is not None else _clipped(raw[:2], ph[:2], p, self.fast)
             out = self._at[target] = (float(np.interp(target, tg[j : j + 2], near)), float(raw[2]))
         return out
 
