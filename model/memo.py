@@ -98,9 +98,11 @@ def by_reads(maxsize: int = 256) -> Callable[[Callable[..., R]], Callable[..., R
                 out = fn(p, *args)
                 names = tuple(type(p).model_fields)
             with lock:
-                if names not in (r[0] for r in reads):
-                    reads.append((names, _values_of(names)))
-                cache[(names, args, _values_of(names)(p))] = out
+                getter = next((v for n, v in reads if n == names), None)
+                if getter is None:
+                    getter = _values_of(names)
+                    reads.append((names, getter))
+                cache[(names, args, getter(p))] = out
                 while len(cache) > maxsize:
                     cache.popitem(last=False)
             return out

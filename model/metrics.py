@@ -186,20 +186,23 @@ def _tail(t: np.ndarray, y: np.ndarray, band: float) -> tuple:  # type: ignore[t
     return exits, lo, hi, period, rate
 
 
-def _scan_now(t: np.ndarray, y: np.ndarray) -> tuple:  # type: ignore[type-arg]
-    """:func:`_scan`, compiled once this process has it (:func:`warm_up`), else its Python form
+def _compiled_or_python(fn: Any, *args: Any) -> tuple:  # type: ignore[type-arg]
+    """``fn(*args)`` compiled once this process has it (:func:`warm_up`), else its Python form
     (the same loop, milliseconds): metrics never wait for a compile."""
-    if _scan.overloads:  # (cheaper to ask than .signatures)
-        return _scan(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
+    if fn.overloads:  # (cheaper to ask than .signatures)
+        return fn(*args)  # type: ignore[no-any-return]
     with np.errstate(divide="ignore", invalid="ignore"):
-        return _scan.py_func(t, y, _LEVELS, _BANDS)  # type: ignore[no-any-return]
+        return fn.py_func(*args)  # type: ignore[no-any-return]
+
+
+def _scan_now(t: np.ndarray, y: np.ndarray) -> tuple:  # type: ignore[type-arg]
+    """:func:`_scan` of ``y(t)`` at the module's levels and bands."""
+    return _compiled_or_python(_scan, t, y, _LEVELS, _BANDS)
 
 
 def _tail_now(t: np.ndarray, y: np.ndarray, band: float) -> tuple:  # type: ignore[type-arg]
-    """:func:`_tail`, compiled once this process has it, else its Python form."""
-    if _tail.overloads:
-        return _tail(t, y, band)  # type: ignore[no-any-return]
-    return _tail.py_func(t, y, band)  # type: ignore[no-any-return]
+    """:func:`_tail` of ``y(t)``."""
+    return _compiled_or_python(_tail, t, y, band)
 
 
 def compiled_ready() -> bool:
