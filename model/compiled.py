@@ -12,19 +12,21 @@ its module first, then here; the tests fail until both agree.
 The hybrid driver
 -----------------
 :func:`integrate_chunk` steps the integrator of :mod:`model.rodas4` (RODAS4, the method alone)
-over :func:`rhs_into` and keeps the hybrid logic of :mod:`model.system`: off the stops the full
-Eq. 9 and a terminal event at y = 0 or y = stroke (inelastic impact), on a stop the mechanics
-frozen until the net force exceeds the static friction; events are located on the step's dense
-output to :data:`model.hybrid.EVENT_TOL`. A run can stop after a number of output samples and
-resume from its saved state exactly as if it had not stopped, so chunked streams equal whole
-runs. The segments, the events and the samples are here and nowhere else on this path.
+over :func:`rhs_into`, with its analytic Jacobian :func:`jacobian_into` (checked against central
+differences, ``tests/test_jacobian.py``), and keeps the hybrid logic of :mod:`model.system`: off
+the stops the full Eq. 9 and a terminal event at y = 0 or y = stroke (inelastic impact), on a
+stop the mechanics frozen until the net force exceeds the static friction; events are located on
+the step's dense output to :data:`model.hybrid.EVENT_TOL`. A run can stop after a number of output
+samples and resume from its saved state exactly as if it had not stopped, so chunked streams equal
+whole runs. The segments, the events and the samples are here and nowhere else on this path.
 
 The parameter vector
 --------------------
 ``P`` is one flat float array; its layout is the table below (:class:`SlotTable`): each line
 declares a slot, returns its index (the ``I_*`` names, plain integers that numba folds into the
 code) and says where the value comes from, a ServoParams field, a value derived from those by
-:func:`derive_into`, or a value of the scenario and its context. :func:`pack_params` and
+:func:`derive_into`, a value of the scenario alone (computed once per scenario, which a study's
+cases share), or a value of the run's context. :func:`pack_params` and
 :func:`pack` fill ``P`` from the same table, and the import fails, naming the field, if
 ServoParams has a field that is neither packed nor listed in ``_NOT_PACKED`` with the reason.
 
@@ -39,27 +41,27 @@ Everything is cached on disk (:func:`model._jit.jit`, ``njit(cache=True)`` with 
 all the compiled path's sources, see :mod:`model._jit`): the first import after a change
 compiles (tens of seconds), later processes load the machine code.
 
-Speed. Everything runs without numba's reference counting (``_nrt=False``, see
-:mod:`model._jit`): the compiled path allocates nothing, its callers (:class:`CompiledRun`,
+Speed. Everything runs without numba's reference counting (``_nrt=False``, see :mod:`model._jit`):
+the compiled path allocates nothing, its callers (:class:`CompiledRun`,
 :func:`model.system.series_compiled`) pass every array it works in. With reference counting each
 array handed to a helper took an atomic increment and decrement that LLVM cannot remove around
 branches, and those barriers were a third of a run; without it a helper costs nothing, so the
-integrator and the driver can be split into functions. The small functions are
-``inline="always"`` (numba copies them into their callers) and ``rhs_into`` is ``forceinline``
-(LLVM inlines it into the integrator's four places: the value, the Jacobian, the time
-derivative and the stage loop); the stages are one loop over the coefficient tables so that the
-right-hand side appears once there. What runs rarely (an event's location and reset, a new
-segment, a change's time event, the changes applied to P) is a plain compiled call instead,
-which without reference counts costs next to nothing and keeps the first compilation short (about
-20 s here; every inlined copy is compiled again). ``series_into`` and ``static_pressure`` stay
-plain entry points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages,
-compiled seven times longer for the same speed.
-"""
+integrator and the driver can be split into functions. The small functions are ``inline="always"``
+(numba copies them into their callers) and ``rhs_into`` is ``forceinline`` (LLVM inlines it into
+the integrator's three places: the value, the time derivative and the stage loop; the Jacobian is
+analytic and evaluates no right-hand side); the stages are one loop over the coefficient tables so
+that the right-hand side appears once there. What runs rarely (an event's location and reset, a new
+segment, a change's time event, the changes applied to P) is a plain compiled call instead, which
+without reference counts costs next to nothing and keeps the first compilation short (about 20 s
+here; every inlined copy is compiled again). ``series_into`` and ``static_pressure`` stay plain
+entry points. Inlining ``rhs_into`` at the numba level instead, into six unrolled stages, compiled
+seven times longer for the same speed."""
 
 from __future__ import annotations
 
 import functools
 import math
+import operator
 from collections.abc import Callable
 from typing import Any
 
@@ -131,8 +133,8 @@ class SlotTable:
     compiled functions read (plain integers: numba folds them into the code) and the packing of
     :func:`pack_params` and :func:`pack` come from the same lines. Sources: a
     :class:`~model.params.ServoParams` field (``field``), a value computed from those slots by the
-    compiled :func:`derive_into` (``derived``), or a value of the scenario or of its
-    :class:`~model.system.Context` (``run``).
+    compiled :func:`derive_into` (``derived``), a value of the scenario alone (``scenario``), or a
+    value of the run's :class:`~model.system.Context` (``run``).
     """
 
     def __init__(self) -> None:
@@ -140,6 +142,7 @@ class SlotTable:
         self.fields: dict[str, tuple[int, Callable[[Any], float]]] = {}
         self.derived_slots: list[int] = []
         self.run_slots: list[tuple[int, Callable[[Any], float]]] = []
+        self.scenario_slots: list[tuple[int, Callable[[Any], float]]] = []
 
     def _new(self, name: str) -> int:
         if name in self.names:
@@ -163,6 +166,13 @@ class SlotTable:
         """A value of the run: ``source(ctx)`` of its :class:`~model.system.Context`."""
         i = self._new(name)
         self.run_slots.append((i, source))
+        return i
+
+    def scenario(self, name: str, source: Callable[[Any], float]) -> int:
+        """A value of the scenario alone: ``source(sc)`` of its :class:`~model.scenario.Scenario`
+        (the same for every case of a study, so :func:`pack` computes these once per scenario)."""
+        i = self._new(name)
+        self.scenario_slots.append((i, source))
         return i
 
     def close(self, model: type[BaseModel], not_packed: dict[str, str]) -> int:
@@ -210,7 +220,7 @@ def _nan_if_none(v: Any) -> float:
 
 
 def _profile(name: str) -> Callable[[Any], float]:
-    return lambda ctx: 0.0 if ctx.sc.profile is None else float(getattr(ctx.sc.profile, name))
+    return lambda sc: 0.0 if sc.profile is None else float(getattr(sc.profile, name))
 
 
 _T = SlotTable()
@@ -270,30 +280,30 @@ I_P0K = _T.derived("p0^(1/k)")
 I_FSTATIC = _T.derived("static_friction")  # model.actuator.static_friction
 I_FTARGET = _T.derived("load_at_target")  # load_force(target): the held load (piston_load)
 # the scenario and its context
-I_LAW = _T.run("law", lambda ctx: float(ctx.sc.law.number))  # model.kinds.LAWS
-I_CLOSED = _T.run("law.closed_loop", lambda ctx: float(ctx.sc.law.closed_loop))
-I_TIMEDEP = _T.run("law.time_dependent", lambda ctx: float(ctx.sc.law.time_dependent))
-I_HAS_TARGET = _T.run("law.has_target", lambda ctx: float(ctx.sc.law.has_target))
-I_TARGET = _T.run("target", lambda ctx: float(ctx.sc.target))
-I_CURRENT = _T.run("current", lambda ctx: _nan_if_none(ctx.sc.current))
-I_I0 = _T.run("initial_current", lambda ctx: float(ctx.sc.initial_current))
-I_TSTEP = _T.run("t_step", lambda ctx: float(ctx.sc.t_step))
-I_KP = _T.run("controller.kp", lambda ctx: _gain_slot(ctx, 0))
-I_KI = _T.run("controller.ki", lambda ctx: _gain_slot(ctx, 1))
-I_KD = _T.run("controller.kd", lambda ctx: _gain_slot(ctx, 2))
-I_NSCHED = _T.run("controller.schedule rows", lambda ctx: float(_tail_rows(ctx)))  # P's tail (pack)
-I_FF = _T.run("controller.feedforward", lambda ctx: float(ctx.sc.controller.feedforward))
+I_LAW = _T.scenario("law", lambda sc: float(sc.law.number))  # model.kinds.LAWS
+I_CLOSED = _T.scenario("law.closed_loop", lambda sc: float(sc.law.closed_loop))
+I_TIMEDEP = _T.scenario("law.time_dependent", lambda sc: float(sc.law.time_dependent))
+I_HAS_TARGET = _T.scenario("law.has_target", lambda sc: float(sc.law.has_target))
+I_TARGET = _T.scenario("target", lambda sc: float(sc.target))
+I_CURRENT = _T.scenario("current", lambda sc: _nan_if_none(sc.current))
+I_I0 = _T.scenario("initial_current", lambda sc: float(sc.initial_current))
+I_TSTEP = _T.scenario("t_step", lambda sc: float(sc.t_step))
+I_KP = _T.scenario("controller.kp", lambda sc: _gain_slot(sc, 0))
+I_KI = _T.scenario("controller.ki", lambda sc: _gain_slot(sc, 1))
+I_KD = _T.scenario("controller.kd", lambda sc: _gain_slot(sc, 2))
+I_NSCHED = _T.scenario("controller.schedule rows", lambda sc: float(_tail_rows(sc)))  # P's tail (pack)
+I_FF = _T.scenario("controller.feedforward", lambda sc: float(sc.controller.feedforward))
 I_IFF = _T.run("i_ff_target", lambda ctx: float(ctx.i_ff_target))  # feed-forward of the target
 I_FFC = _T.run("ff_of_target", lambda ctx: _ff_of_target(ctx))
 I_STROKE = _T.run("stroke", lambda ctx: float(ctx.stroke))
-I_PROF_SHAPE = _T.run("profile.shape", lambda ctx: _shape_number(ctx.sc.profile))
-I_PROF_START = _T.run("profile.start", _profile("start"))
-I_PROF_END = _T.run("profile.end", _profile("end"))
-I_PROF_T0 = _T.run("profile.t0", _profile("t0"))
-I_PROF_DUR = _T.run("profile.duration", _profile("duration"))
-I_PROF_OFF = _T.run("profile.offset", _profile("offset"))
-I_PROF_AMP = _T.run("profile.amplitude", _profile("amplitude"))
-I_PROF_FREQ = _T.run("profile.frequency", _profile("frequency"))
+I_PROF_SHAPE = _T.scenario("profile.shape", lambda sc: _shape_number(sc.profile))
+I_PROF_START = _T.scenario("profile.start", _profile("start"))
+I_PROF_END = _T.scenario("profile.end", _profile("end"))
+I_PROF_T0 = _T.scenario("profile.t0", _profile("t0"))
+I_PROF_DUR = _T.scenario("profile.duration", _profile("duration"))
+I_PROF_OFF = _T.scenario("profile.offset", _profile("offset"))
+I_PROF_AMP = _T.scenario("profile.amplitude", _profile("amplitude"))
+I_PROF_FREQ = _T.scenario("profile.frequency", _profile("frequency"))
 # the faults' plant inputs (model.faults.HEALTHY): healthy at the start, moved by a fault's rows
 I_LEAK = _T.run("leak_d", lambda ctx: float(ctx.fault.leak_d))
 I_SBIAS = _T.run("sensor_bias", lambda ctx: float(ctx.fault.sensor_bias))
@@ -686,6 +696,256 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
     out[4] = (i_cmd - ia) / tau if (tau > 0 and not stuck) else 0.0
 
 
+# --- the Jacobian of rhs_into (analytic; each partial mirrors the twin it differentiates) ---------
+# On the branch each twin takes (one-sided at its kinks: a clip, a max, a switch of flow regime,
+# a node of an interpolation table), so that the integrator's matrix is that of the right-hand
+# side it steps. jacobian_into also gives the right-hand side's value, to the bit rhs_into's (the
+# same operations in the same order): a step needs both at its start, and they share the powers,
+# roots and sines. tests/test_jacobian.py checks both against rhs_into.
+@jit(inline="always")
+def flow_function_slope(r, k, rc, a=-1.0):
+    """:func:`flow_function` (the same value) and its derivative in r: (psi, dpsi/dr)."""
+    if r < 0.0 or r > 1.0:  # clipped: flat
+        return flow_function(r, k, rc, a), 0.0
+    if r > PR_LAMINAR:
+        psi_l = _psi_raw(PR_LAMINAR, k)
+        return psi_l * (1.0 - r) / (1.0 - PR_LAMINAR), -psi_l / (1.0 - PR_LAMINAR)
+    if rc < 0.0:
+        rc = critical_ratio(k)
+    if r <= rc:
+        return _psi_raw(rc, k), 0.0  # choked
+    if a < 0.0:
+        a = r ** (1.0 / k)
+    c = 2.0 * k / (k - 1.0)
+    psi2 = c * (a * a - r * a)
+    if psi2 <= 0.0:
+        return math.sqrt(max(psi2, 0.0)), 0.0
+    psi = math.sqrt(psi2)
+    # d/dr (r^(2/k) - r^((k+1)/k)) = (2/k) a^2 / r - ((k+1)/k) a
+    return psi, c * (2.0 / k * (a * a / r) - (k + 1.0) / k * a) / (2.0 * psi)
+
+
+@jit(inline="always")
+def orifice_flow_slope(area, area2, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
+    """:func:`orifice_flow` at ``area`` and at ``area2`` (the same values: two orifices between
+    the same pressures) and the flow's derivatives per unit area: (Q, Q2, u, du/dpa, du/dpb), the
+    flow being area * u."""
+    if pa >= pb:
+        pu, pd, tu, sgn, au, ad = pa, pb, ta, 1.0, apa, apb
+    else:
+        pu, pd, tu, sgn, au, ad = pb, pa, tb, -1.0, apb, apa
+    pf = max(pu, P_FLOOR)
+    r = pd / pf
+    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= P_FLOOR) else -1.0
+    psi, dpsi = flow_function_slope(r, k, rc, a)
+    sr = math.sqrt(R * tu)
+    q = sgn * (cd * area * pu / sr * psi)
+    q2 = sgn * (cd * area2 * pu / sr * psi)
+    c = sgn * cd / sr
+    du_dpd = c * pu * dpsi / pf
+    du_dpu = c * (psi - dpsi * r) if pu > P_FLOOR else c * psi  # r = pd / pu above the floor
+    if pa >= pb:
+        return q, q2, c * pu * psi, du_dpu, du_dpd
+    return q, q2, c * pu * psi, du_dpd, du_dpu
+
+
+@jit(inline="always")
+def area_curtain_slope(x1, P):
+    """d :func:`area_curtain` / d x1."""
+    if x1 <= 0.0:
+        return 0.0  # max(x1, 0): flat below
+    dac = math.pi * P[I_D2]
+    if P[I_BORE] < 0.5:
+        return dac
+    ac = dac * x1
+    ab = math.pi * P[I_D2] ** 2 / 4.0
+    s = math.sqrt(ac * ac + ab * ab)
+    return dac * ab**3 / (s * s * s)  # d/dac (ac ab / s) = ab^3 / s^3
+
+
+@jit(inline="always")
+def gap_slope(i, P):
+    """d :func:`gap` / d i."""
+    if P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]) > 0.0:
+        return -(2.0 * P[I_TMA] * i + P[I_TMB])
+    return 0.0
+
+
+@jit(inline="always")
+def piston_load_slope(theta, P):
+    """d :func:`piston_load` / d theta (0 for the held load)."""
+    if P[I_HELD] > 0.5:
+        return 0.0
+    td = theta * RAD2DEG
+    f = (
+        P[I_LA1] * P[I_LB1] * math.cos(P[I_LB1] * td + P[I_LC1])
+        + P[I_LA2] * P[I_LB2] * math.cos(P[I_LB2] * td + P[I_LC2])
+        + P[I_LA3] * P[I_LB3] * math.cos(P[I_LB3] * td + P[I_LC3])
+    )
+    return P[I_LSCALE] * RAD2DEG * f
+
+
+@jit(inline="always")
+def dy_dtheta_slope(theta, P):
+    """:func:`dy_dtheta` (the same value) and its derivative in theta: (dy/dtheta, d2y/dtheta2)."""
+    l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
+    s, c = math.sin(theta + b0), math.cos(theta + b0)
+    h = P[I_E] - l2 * s
+    q = l1**2 - h**2
+    root = math.sqrt(max(q, ROOT_FLOOR))
+    droot = h * l2 * c / root if q > ROOT_FLOOR else 0.0  # dh/dtheta = -l2 c
+    d = l2 * s - h * l2 * c / root
+    dd = l2 * c + (l2 * c) ** 2 / root + h * l2 * s / root + h * l2 * c * droot / root**2
+    return d, dd
+
+
+@jit(inline="always")
+def friction_slope(v, P):
+    """:func:`friction_force` (the same value) and its derivative in v: (F, dF/dv)."""
+    sgn = math.tanh(v / P[I_VSM])
+    dsgn = (1.0 - sgn * sgn) / P[I_VSM]
+    if P[I_FRICTION] > 0.5:  # stribeck, stick_slip
+        ex = math.exp(-((v / P[I_VST]) ** 2))
+        g = P[I_FC] + (P[I_FS] - P[I_FC]) * ex
+        return g * sgn, g * dsgn - 2.0 * v / P[I_VST] ** 2 * (P[I_FS] - P[I_FC]) * ex * sgn
+    return P[I_FC] * sgn, P[I_FC] * dsgn
+
+
+@jit(inline="always")
+def interp_slope(x, xp, fp):
+    """:func:`interp` (the same value) and its slope: (value, the slope of the segment
+    :func:`bracket` picks; 0 where the ends are held)."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0], 0.0
+    if x >= xp[n - 1]:
+        return fp[n - 1], 0.0
+    lo = bracket(x, xp)
+    hi = lo + 1
+    dx = xp[hi] - xp[lo]
+    if dx == 0.0:
+        return fp[lo], 0.0
+    return fp[lo] + (fp[hi] - fp[lo]) * ((x - xp[lo]) / dx), (fp[hi] - fp[lo]) / dx
+
+
+@jit(inline="always")
+def command_slope(t, x, theta, dth, P, th_grid, iff_grid, times, values):
+    """:func:`command_at`'s current and integrator rate (the same values) and their partial
+    derivatives: (i, di/dy, di/dv, di/dxi, dxi/dt, d(dxi/dt)/dy); ``dth`` = dtheta/dy."""
+    sp, i_set = law_value(t, P, times, values)
+    if P[I_CLOSED] < 0.5 or not math.isnan(i_set):
+        return i_set, 0.0, 0.0, 0.0, 0.0, 0.0  # a current the law sets: no feedback
+    v, xi = x[2], x[3]
+    e = sp - (theta + P[I_SBIAS])
+    if P[I_FF] < 0.5:
+        ff = 0.0
+    elif P[I_HAS_TARGET] > 0.5:
+        ff = P[I_FFC]
+    else:
+        ff = interp(sp, th_grid, iff_grid)
+    if P[I_NSCHED] > 0.0:
+        kp, ki, kd = scheduled_gains(sp, P)  # of the setpoint (of t), not of the state
+    else:
+        kp, ki, kd = P[I_KP], P[I_KI], P[I_KD]
+    d, dd = dy_dtheta_slope(theta, P)
+    u = ff + kp * e + ki * xi - kd * v / d
+    i = min(max(u, 0.0), P[I_IMAX])
+    windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
+    active = not (windup or ki == 0.0)
+    dxi = e if active else 0.0
+    dxi_dy = -dth if active else 0.0
+    if not (0.0 < u < P[I_IMAX]):
+        return i, 0.0, 0.0, 0.0, dxi, dxi_dy  # clipped to 0 .. i_max
+    return i, (kd * v * dd / (d * d) - kp) * dth, -kd / d, ki, dxi, dxi_dy
+
+
+@jit(inline="always")
+def jacobian_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out, jac):
+    """:func:`rhs_into` at (t, x) into ``out`` (the same values, to the bit) and its Jacobian in x,
+    analytic, into ``jac`` (5, 5): d out[i] / d x[j] on the branches rhs_into takes (one-sided at
+    its kinks). The value repeats rhs_into's operations in its order (the step needs both, and
+    they share the powers, roots and sines); ``tests/test_jacobian.py`` checks it equals
+    rhs_into's to the bit and the Jacobian against differences, for every option, so a change
+    to rhs_into fails there until this follows."""
+    p2, y, v, ia = x[0], x[1], x[2], x[4]
+    for r in range(5):
+        for c in range(5):
+            jac[r, c] = 0.0
+    theta, dth = interp_slope(y, y_grid, th_grid)
+    i_cmd, di_dy, di_dv, di_dxi, dxi, dxi_dy = command_slope(
+        t, x, theta, dth, P, th_grid, iff_grid, times, values
+    )  # fmt: skip
+    tau = P[I_TAUTM]
+    stuck = P[I_STUCK] > 0.5
+    coil_is_ia = tau > 0 or stuck
+    i_coil = ia if coil_is_ia else i_cmd
+    x1 = gap(i_coil, P)
+    b = root_k(p2, P)
+    a_in, a_out = math.pi * P[I_D1] ** 2 / 4.0, area_curtain(x1, P)
+    a_leak = math.pi * P[I_LEAK] ** 2 / 4.0
+    qi, _, _ui, _dui_dp1, dui_dp2 = orifice_flow_slope(
+        a_in, 0.0, P[I_C1], P[I_P1], P[I_TSUP], p2, P[I_T2], P[I_K], P[I_R], P[I_RC], P[I_P1K], b
+    )  # fmt: skip
+    qo, ql, uo, duo_dp2, _duo_dp0 = orifice_flow_slope(
+        a_out, a_leak, P[I_C1], p2, P[I_T2], P[I_P0], P[I_T2], P[I_K], P[I_R], P[I_RC], b, P[I_P0K]
+    )  # fmt: skip
+    net = qi - qo
+    dnet_dp2 = a_in * dui_dp2 - a_out * duo_dp2
+    if P[I_LEAK] > 0.0:  # the leak: q_out's orifice at the leak's area
+        net -= ql
+        dnet_dp2 -= a_leak * duo_dp2
+    dnet_di = -uo * area_curtain_slope(x1, P) * gap_slope(i_coil, P)
+    if coil_is_ia:
+        dn1, dn2, dn3, dn4 = 0.0, 0.0, 0.0, dnet_di
+    else:
+        dn1, dn2, dn3, dn4 = dnet_di * di_dy, dnet_di * di_dv, dnet_di * di_dxi, 0.0
+    chamber = P[I_CHAMBER]
+    g = 0.0  # d(dp2/dt) / d net: none where p2 is imposed (actuator_test: row 0 zero)
+    if int(P[I_LAW]) == LAW_ACTUATOR_TEST:
+        dp2 = profile_rate(t, P, times, values)
+    elif chamber == CHAMBER_ISOTHERMAL:
+        dp2 = P[I_R] * P[I_T2] / P[I_V] * net
+        g = P[I_R] * P[I_T2] / P[I_V]
+    elif chamber == CHAMBER_ADIABATIC:
+        dp2 = P[I_K] * P[I_R] * P[I_T2] / P[I_V] * net
+        g = P[I_K] * P[I_R] * P[I_T2] / P[I_V]
+    else:
+        vol = P[I_V] + P[I_A1] * y
+        dp2 = P[I_NPOLY] * (P[I_R] * P[I_T2] * net - p2 * P[I_A1] * v) / vol
+        g = P[I_NPOLY] * P[I_R] * P[I_T2] / vol
+        jac[0, 0] = -P[I_NPOLY] * P[I_A1] * v / vol  # the moving piston's terms
+        jac[0, 1] = -dp2 * P[I_A1] / vol
+        jac[0, 2] = -P[I_NPOLY] * p2 * P[I_A1] / vol
+    if g != 0.0:
+        jac[0, 0] += g * dnet_dp2
+        jac[0, 1] += g * dn1
+        jac[0, 2] += g * dn2
+        jac[0, 3] = g * dn3
+        jac[0, 4] = g * dn4
+    out[0] = dp2
+    if MODE_MOVES[mode]:
+        fr, dfr = friction_slope(v, P)
+        out[1] = v
+        out[2] = (drive_force(p2, y, theta, P) - P[I_BY] * v - fr) / P[I_MY]  # acceleration
+        jac[1, 2] = 1.0
+        jac[2, 0] = P[I_A1] / P[I_MY]
+        jac[2, 1] = -(P[I_KY] + piston_load_slope(theta, P) * dth) / P[I_MY]
+        jac[2, 2] = -(P[I_BY] + dfr) / P[I_MY]
+    else:
+        out[1] = 0.0
+        out[2] = 0.0
+    out[3] = dxi
+    jac[3, 1] = dxi_dy
+    if tau > 0 and not stuck:
+        out[4] = (i_cmd - ia) / tau
+        jac[4, 1] = di_dy / tau
+        jac[4, 2] = di_dv / tau
+        jac[4, 3] = di_dxi / tau
+        jac[4, 4] = -1.0 / tau
+    else:
+        out[4] = 0.0
+
+
 @jit()
 def series_into(t, X, P0, PW, CH, th_grid, y_grid, iff_grid, times, values, x, out, full=True):
     """Twin of :func:`model.system.series_of`: rows Q1, Q2, gap, current, theta, F, M, setpoint,
@@ -863,6 +1123,22 @@ def _mode_rhs(t, x, data, out):
     J, S, P, PW, CH, th_grid, y_grid, iff_grid, times, values = data
     Pt = params_at(t, S[S_TSEG], P, CH, PW)
     rhs_into(t, x, J[J_MODE], Pt, th_grid, y_grid, iff_grid, times, values, out)
+
+
+@jit(inline="always")
+def _mode_jacobian(fun, data, t, x, f0, f1, atol, skip, jac):
+    """The value of :func:`_mode_rhs` into ``f0`` and its Jacobian (:func:`jacobian_into`,
+    analytic), as :func:`model.rodas4.step` takes them: the columns ``skip`` zero, one evaluation
+    of the right-hand side, ``fun`` not called."""
+    J, S, P, PW, CH, th_grid, y_grid, iff_grid, times, values = data
+    Pt = params_at(t, S[S_TSEG], P, CH, PW)
+    jacobian_into(t, x, J[J_MODE], Pt, th_grid, y_grid, iff_grid, times, values, f0, jac)
+    n = x.shape[0]
+    for j in range(n):
+        if skip[j]:
+            for i in range(n):
+                jac[i, j] = 0.0
+    return 1
 
 
 @jit(inline="always")
@@ -1084,8 +1360,8 @@ def integrate_chunk(
         _zero_columns(J, params_at(t, S[S_TSEG], P, CH, PW), skip)
         left = max_steps - J[J_ATTEMPTS]
         outcome, h, made = rodas_step(
-            _mode_rhs, data, S, J, t, x, _step_to_try(S, P), atol, S[S_RTOL], skip, time_dependent, left,
-            W, piv,
+            _mode_rhs, _mode_jacobian, data, S, J, t, x, _step_to_try(S, P), atol, S[S_RTOL], skip,
+            time_dependent, left, W, piv,
         )  # fmt: skip
         J[J_ATTEMPTS] += made
         if outcome != STEP_OK:
@@ -1104,24 +1380,24 @@ def _ff_of_target(ctx: Any) -> float:
     return float(ctx.ff_of_target)
 
 
-def _tail_rows(ctx: Any) -> int:
+def _tail_rows(sc: Any) -> int:
     """The rows of the schedule :func:`pack` appends to P: those of a schedule on a setpoint that
     moves (a closed loop without a target), else 0 (the gain slots hold the gains)."""
-    c, law = ctx.sc.controller, ctx.sc.law
+    c, law = sc.controller, sc.law
     if c.schedule is None or law.has_target or not law.closed_loop:
         return 0
     return len(c.schedule)
 
 
-def _gain_slot(ctx: Any, k: int) -> float:
+def _gain_slot(sc: Any, k: int) -> float:
     """Gain k (kp, ki, kd) of the gain slots: the scalar gain; under a schedule, its gain at the
     target (a law with a target holds the setpoint there); under a schedule in P's tail, NaN for
     kp and kd (not read) and the largest ki for ki (whether the integrator's column is zero)."""
-    c = ctx.sc.controller
+    c = sc.controller
     if c.schedule is None:
         return float((c.kp, c.ki, c.kd)[k])
-    if not _tail_rows(ctx):
-        return float(c.gains(float(ctx.sc.target))[k])
+    if not _tail_rows(sc):
+        return float(c.gains(float(sc.target))[k])
     return float(np.max(c.table()[2])) if k == 1 else math.nan
 
 
@@ -1129,14 +1405,19 @@ def _shape_number(profile: Any) -> float:
     return 0.0 if profile is None else float(SHAPES.index(profile.shape))
 
 
-_FIELD_SLOTS = np.array([i for i, _ in _T.fields.values()], dtype=np.int64)
-_FIELD_READS = tuple((name, convert) for name, (_, convert) in _T.fields.items())
+# the field slots: those whose value is a number, read in one call, and those converted one by one
+_PLAIN = [(i, name) for name, (i, convert) in _T.fields.items() if convert is float]
+_PLAIN_SLOTS = np.array([i for i, _ in _PLAIN], dtype=np.int64)
+_PLAIN_READ = operator.attrgetter(*(name for _, name in _PLAIN))
+_CONVERTED = tuple((i, name, convert) for name, (i, convert) in _T.fields.items() if convert is not float)
 
 
 def pack_params(p: ServoParams) -> np.ndarray:
     """The parameter part of ``P`` for a :class:`~model.params.ServoParams` (scenario part zero)."""
     P = np.zeros(N_P)
-    P[_FIELD_SLOTS] = [convert(getattr(p, name)) for name, convert in _FIELD_READS]
+    P[_PLAIN_SLOTS] = _PLAIN_READ(p)  # numbers (float, int) as numpy converts them: float(v)
+    for i, name, convert in _CONVERTED:
+        P[i] = convert(getattr(p, name))
     derive_into(P)
     return P
 
@@ -1144,9 +1425,28 @@ def pack_params(p: ServoParams) -> np.ndarray:
 _pack_params_cached = functools.lru_cache(maxsize=256)(pack_params)
 
 
+_SCENARIO_SLOTS = np.array([i for i, _ in _T.scenario_slots], dtype=np.int64)
+_SCENARIO_VALUES: dict[int, tuple[Any, np.ndarray]] = {}  # id(sc): (sc, its slots' values)
+
+
+def _scenario_values(sc: Any) -> np.ndarray:
+    """The values of the scenario slots for ``sc`` (a frozen Scenario), computed once per
+    scenario object: the cases of a study share one."""
+    hit = _SCENARIO_VALUES.get(id(sc))
+    if hit is not None and hit[0] is sc:
+        return hit[1]
+    values = np.array([source(sc) for _, source in _T.scenario_slots], dtype=float)
+    values.flags.writeable = False
+    if len(_SCENARIO_VALUES) >= 64:
+        _SCENARIO_VALUES.clear()
+    _SCENARIO_VALUES[id(sc)] = (sc, values)
+    return values
+
+
 def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The parameter vector ``P`` and the profile table of a :class:`model.system.Context`."""
     P = _pack_params_cached(ctx.p).copy()
+    P[_SCENARIO_SLOTS] = _scenario_values(ctx.sc)
     for i, source in _T.run_slots:
         P[i] = source(ctx)
     derive_into(P)  # the derived slots that read a run slot (the held load at the target)
@@ -1156,6 +1456,19 @@ def pack(ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if pr is not None and pr.shape == "table":
         return P, np.asarray(pr.times, dtype=float), np.asarray(pr.values, dtype=float)
     return P, _EMPTY, _EMPTY
+
+
+def start_mode(ctx: Any, x: np.ndarray, t0: float = 0.0) -> int:
+    """The mode of a piston at rest at state x at the start ``t0`` of a run
+    (:func:`initial_mode`, the twin of :func:`model.system.initial_mode`, over P with the changes
+    in effect then): the compiled path starts in the mode its own guards hold."""
+    P = ctx.packed[0]
+    CH = ctx.packed_schedule[0]
+    if CH.shape[0]:
+        PW = np.empty_like(P)
+        _apply_changes(t0, t0, P, CH, PW)
+        P = PW
+    return int(initial_mode(np.asarray(x, dtype=float), P, ctx.theta_grid, ctx.y_grid))
 
 
 class CompiledRun:

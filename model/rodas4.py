@@ -2,17 +2,32 @@
 
 RODAS4 (Hairer & Wanner, *Solving ODEs II*, section IV.7) is a 6-stage, L-stable, stiffly accurate
 Rosenbrock method of order 4 with an embedded order-3 solution for the error estimate and an
-order-3 dense output. Each step takes one Jacobian (forward differences here) and one LU of
-``I / (h gamma) - J``, and no Newton iteration, which suits a small stiff system.
+order-3 dense output. Each step takes one Jacobian and one LU of ``I / (h gamma) - J``, and no
+Newton iteration, which suits a small stiff system.
 
 As scipy keeps its methods (``integrate/_ivp/radau.py``, ...) apart from ``solve_ivp``'s events
 and output, this module is the method only: the tableau, the LU, the dense output, the step-size
 control (Gustafsson's predictive controller with the RODAS safety factors) and the Jacobian by
 differences. It knows nothing of the servo valve: :func:`step` takes the right-hand side as
 ``fun(t, x, data, out)`` (a compiled function writing dx/dt into ``out``; ``data``, any value, a
-tuple of arrays say, is passed through), and a mask of the Jacobian columns known to be zero. The
-hybrid driver (segments, events, output samples) is :func:`model.compiled.integrate_chunk`;
-``tests/test_rodas4.py`` drives the method alone over a linear stiff system.
+tuple of arrays say, is passed through), the Jacobian as ``jac`` (see below), and a mask of the
+Jacobian columns known to be zero. The hybrid driver (segments, events, output samples) is
+:func:`model.compiled.integrate_chunk`; ``tests/test_rodas4.py`` drives the method alone over a
+linear stiff system.
+
+The Jacobian
+------------
+``jac`` is a compiled function with the signature of :func:`jacobian`,
+``jac(fun, data, t, x, f0, f1, atol, skip, out) -> evaluations of the right-hand side made``: at
+the step's start (t, x) it writes the value f(t, x) into ``f0`` and d f / dx into ``out`` (n, n),
+zero in the columns with ``skip[j]`` (a step needs both, and an analytic Jacobian computes the
+value on the way). :func:`jacobian` itself is one: ``fun``, then forward differences of it (one
+evaluation more per column not skipped). Pass it where no analytic Jacobian is at hand
+(``tests/test_rodas4.py``). An analytic one (the servo valve's,
+:func:`model.compiled.jacobian_into`) need not call ``fun`` (it counts its value as one
+evaluation), but its value must be ``fun``'s, to the bit, for the method to be the same. The time
+derivative df/dt of a time-dependent right-hand side is always a forward difference
+(:func:`time_derivative`).
 
 Everything here is ``inline="always"`` (numba copies it into the driver, so the method costs no
 calls) and allocates nothing: the caller passes the work arrays of :func:`workspace`.
@@ -166,10 +181,12 @@ def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @jit(inline="always")
 def jacobian(fun, data, t, x, f0, f1, atol, skip, jac):
-    """Forward differences of ``fun`` about (t, x), whose value is ``f0``; columns with ``skip[j]``
-    are set to zero without evaluating. Returns the evaluations made."""
+    """``fun`` at (t, x) into ``f0``, and forward differences of it about there into ``jac``;
+    columns with ``skip[j]`` are set to zero without evaluating. Returns the evaluations made.
+    The generic ``jac`` of :func:`step` (``f1``: a work vector)."""
     n = x.shape[0]
-    nfev = 0
+    fun(t, x, data, f0)
+    nfev = 1
     for j in range(n):
         if skip[j]:
             for i in range(n):
@@ -284,8 +301,11 @@ def _dense_coefficients(x, xn, K, W):
 
 
 @jit(inline="always")
-def step(fun, data, S, J, t, x, h, atol, rtol, skip, time_dependent, attempts, W, piv):
+def step(fun, jac_fun, data, S, J, t, x, h, atol, rtol, skip, time_dependent, attempts, W, piv):
     """One accepted step from (t, x), trying ``h`` first: ``(outcome, h, attempts made)``.
+
+    ``jac_fun`` gives the value at (t, x) and the Jacobian there (:func:`jacobian`, or an analytic
+    one of its signature; see the module's docstring).
 
     On ``STEP_OK`` the solution at t + h is ``W[XN]``, its dense output :func:`dense` over
     ``W[DN:DN + 4]``, and ``S[S_H]`` the step to try next. ``attempts`` is how many attempts may
@@ -294,8 +314,7 @@ def step(fun, data, S, J, t, x, h, atol, rtol, skip, time_dependent, attempts, W
     n = x.shape[0]
     f0, xn = W[F0], W[XN]
     jac, E, K = W[JAC : JAC + n], W[JAC + n : JAC + 2 * n], W[JAC + 2 * n : JAC + 2 * n + 6]
-    fun(t, x, data, f0)
-    J[J_NFEV] += 1 + jacobian(fun, data, t, x, f0, W[F1], atol, skip, jac)
+    J[J_NFEV] += jac_fun(fun, data, t, x, f0, W[F1], atol, skip, jac)  # f0 and the Jacobian
     if time_dependent:
         time_derivative(fun, data, t, x, f0, W[FT], W[FX])
         J[J_NFEV] += 1

@@ -68,3 +68,21 @@ def test_shared_constants_have_one_home():
         == (hybrid.FREE, hybrid.LOW, hybrid.HIGH)
     )
     assert C.SHAPES is kinds.SHAPES and C.LAW_ANGLE_STEP is kinds.LAW_ANGLE_STEP
+
+
+def test_scenario_slots_come_from_their_own_scenario():
+    """The scenario slots are computed once per scenario object (a study's cases share one), and
+    a run of another scenario, even one equal but for its target, reads its own."""
+    from model import Scenario
+    from model.system import make_context
+
+    p = ServoParams()
+    a = Scenario(kind="angle_step", target="80 deg")
+    b = a.model_copy(update={"target": math.radians(60.0)})
+    for sc in (a, b, a):
+        P = C.pack(make_context(p, sc))[0]
+        for i, source in C._T.scenario_slots:
+            v = source(sc)
+            assert (math.isnan(v) and math.isnan(P[i])) or P[i] == v, C._T.names[i]
+        assert P[C.I_TARGET] == sc.target
+    assert C._scenario_values(a) is C._scenario_values(a)
