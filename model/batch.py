@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import operator
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
@@ -136,10 +137,18 @@ def run_cases(
 ARRAY_COLUMNS = ("t_end", *(f"{s}.{k}" for s in METRIC_SERIES for k in METRIC_NAMES))
 
 
-def _number(column: str, value: Any) -> float:
-    if value is None:
-        return math.nan
-    return float(REASONS.index(value)) if column.endswith(".reason") else float(value)
+_ROW_READ = operator.itemgetter(*ARRAY_COLUMNS)
+_REASON_AT = tuple(j for j, c in enumerate(ARRAY_COLUMNS) if c.endswith(".reason"))
+
+
+def _numbers(row: Mapping[str, Any]) -> list[Any]:
+    """A row's values of :data:`ARRAY_COLUMNS` as numbers: None as NaN, a reason as its index in
+    :data:`model.metrics.REASONS` (``settled``, a bool, becomes 1.0 or 0.0 in the array)."""
+    values = list(_ROW_READ(row))
+    for j in _REASON_AT:
+        if values[j] is not None:
+            values[j] = REASONS.index(values[j])
+    return [math.nan if v is None else v for v in values]
 
 
 def run_array(
@@ -164,7 +173,7 @@ def run_array(
     out = np.full((len(rows), len(ARRAY_COLUMNS)), np.nan)
     for k, r in enumerate(rows):
         if r["ok"]:
-            out[k] = [_number(c, r[c]) for c in ARRAY_COLUMNS]
+            out[k] = _numbers(r)
     return ok, out
 
 

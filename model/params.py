@@ -23,6 +23,7 @@ The presets:
 
 from __future__ import annotations
 
+import functools
 import math
 import types
 import typing
@@ -101,7 +102,14 @@ def display_conversion(unit: str, display: str) -> tuple[float, float]:
 
 
 def field_meta(model: type[BaseModel], name: str) -> dict[str, Any]:
-    """The unit, display unit and range of a field (empty for non-physical fields)."""
+    """The unit, display unit and range of a field (empty for non-physical fields); a new dict
+    each call (the caller may change it)."""
+    return dict(_field_meta(model, name))
+
+
+@functools.cache
+def _field_meta(model: type[BaseModel], name: str) -> dict[str, Any]:
+    # read once per field: every case of a study vets its values against it
     extra = model.model_fields[name].json_schema_extra
     if not isinstance(extra, dict):
         return {}

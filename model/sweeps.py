@@ -9,6 +9,7 @@ helper for that), or through a ``map`` the caller gives (a Dask client's).
 from __future__ import annotations
 
 import itertools
+import operator
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -113,13 +114,15 @@ def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] =
     return params
 
 
+_FLAT_KEYS = tuple((s, tuple(f"{s}.{k}" for k in METRIC_NAMES)) for s in METRIC_SERIES)
+_METRIC_READ = operator.attrgetter(*METRIC_NAMES)
+
+
 def flat_metrics(result: Any) -> dict[str, float | None]:
     """``{"p2.settling_time_2pct": ..., ...}`` for every metric of p2, y and theta."""
     out: dict[str, float | None] = {}
-    for s in METRIC_SERIES:
-        m = result.metrics[s]
-        for k in METRIC_NAMES:
-            out[f"{s}.{k}"] = getattr(m, k)
+    for s, keys in _FLAT_KEYS:
+        out.update(zip(keys, _METRIC_READ(result.metrics[s]), strict=True))
     return out
 
 

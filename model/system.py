@@ -327,10 +327,12 @@ class FeedForward:
     of a study whose cases change the flow. A law whose setpoint moves reads :attr:`grid`.
     """
 
-    __slots__ = ("_at", "_grid", "fast", "p", "ph", "theta_grid")
+    __slots__ = ("_at", "_grid", "fast", "linkage", "p", "ph", "theta_grid")
 
-    def __init__(self, p: ServoParams, theta_grid: np.ndarray, ph: np.ndarray, fast: bool) -> None:
-        self.p, self.theta_grid, self.ph, self.fast = p, theta_grid, ph, fast
+    def __init__(self, p: ServoParams, fast: bool) -> None:
+        self.linkage = _linkage_tables(p)  # (theta_grid, y_grid, ph, stroke); raises if it cannot assemble
+        self.theta_grid, _y, self.ph, _stroke = self.linkage
+        self.p, self.fast = p, fast
         self._grid: np.ndarray | None = None
         self._at: dict[float, tuple[float, float]] = {}
 
@@ -361,18 +363,17 @@ class FeedForward:
 @lru_cache(maxsize=256)
 def _feed_forward(p: ServoParams, fast: bool) -> FeedForward:
     """One :class:`FeedForward` per parameter set (a repeated run reuses what it built)."""
-    theta_grid, _y, ph, _stroke = _linkage_tables(p)
-    return FeedForward(p, theta_grid, ph, fast)
+    return FeedForward(p, fast)
 
 
 def make_context(p: ServoParams, sc: Scenario) -> Context:
     """Check that the run is possible and precompute its tables (raises :class:`ModelError`)."""
     fast = _compiled_ready()
     try:
-        theta_grid, y_grid, _ph, stroke = _linkage_tables(p)
-    except ValueError as exc:
+        ff = _feed_forward(p, fast)
+    except ValueError as exc:  # the linkage cannot assemble
         raise ModelError(str(exc)) from None
-    ff = _feed_forward(p, fast)
+    theta_grid, y_grid, _ph, stroke = ff.linkage
     if not sc.law.has_target:
         ff.grid  # noqa: B018 (a moving setpoint reads the whole table)
     i_target = float("nan")
@@ -894,8 +895,11 @@ def _iterate(
     deadline = None if sv.max_wall_time is None else time.monotonic() + sv.max_wall_time
     if deadline is not None:
         chunk = min(chunk, 2000)  # look at the clock now and then
-    x = initial_state(context_at(ctx, 0.0))
-    run = _run(ctx, x, initial_mode(x, context_at(ctx, 0.0)), t_eval, method=method, deadline=deadline)
+    at0 = context_at(ctx, 0.0)
+    x = initial_state(at0)
+    # the compiled path takes its starting mode from the twin of the guards its events use
+    mode0 = compiled.start_mode(ctx, x) if method == COMPILED_METHOD else initial_mode(x, at0)
+    run = _run(ctx, x, mode0, t_eval, method=method, deadline=deadline)
     n_events = 0
     while not run.done:
         t, X = run.advance(chunk)
@@ -1060,12 +1064,13 @@ def series_compiled(
     }  # fmt: skip
 
 
-METRIC_READS = ("p2", "current", "y", "v", "theta")  # what run_metrics and _check_finite read
+METRIC_READS = ("p2", "current", "y", "v", "theta")  # what run_metrics reads
 
 
-def _check_finite(series: dict[str, np.ndarray]) -> None:
-    """Never NaN silently: a run whose states left the finite numbers is an error."""
-    if not all(np.isfinite(series[k]).all() for k in ("p2", "y", "v")):
+def _check_finite(X: np.ndarray) -> None:
+    """Never NaN silently: a run whose states p2, y, v (the rows of ``X``, and the series of the
+    same names) left the finite numbers is an error."""
+    if not np.isfinite(X[:3]).all():
         raise ModelError("the run produced non-finite values; check the parameters and tolerances")
 
 
@@ -1113,8 +1118,8 @@ class Simulation:
         self._started = True
         series_fn = series_compiled if self._compiled else series_of
         for t, X in self._iter:
+            _check_finite(X)
             series = with_derived(series_fn(t, X, self.ctx), self.params)
-            _check_finite(series)
             self._t.append(t)
             self._x.append(X)
             yield {"t": t, **series}
@@ -1135,13 +1140,13 @@ class Simulation:
             self._x.append(X)
         t = np.concatenate(self._t) if len(self._t) != 1 else self._t[0]
         X = np.concatenate(self._x, axis=1) if len(self._x) != 1 else self._x[0]
+        _check_finite(X)
         if self._compiled and not series:
             out = series_compiled(t, X, self.ctx, full=False)
         elif self._compiled:
             out = with_derived(series_compiled(t, X, self.ctx), self.params)
         else:
             out = with_derived(series_of(t, X, self.ctx), self.params)
-        _check_finite(out)
         metrics = run_metrics(t, out, self.ctx)
         return SimResult(
             t=t,

@@ -395,11 +395,11 @@ def test_the_feedforward_at_a_target_is_the_tables_value_there(p, fast):
     included), and its exact current equals the component chain's."""
     from model.system import FeedForward, _linkage_tables, _tables_of, feedforward_current
 
-    theta_grid, _y, ph, _stroke = _linkage_tables(p)
+    theta_grid = _linkage_tables(p)[0]
     table = _tables_of(p, fast)[2]
     rng = np.random.default_rng(7)
     for target in [0.0, float(p.theta_max), *theta_grid[[1, 1000, 1999]], *rng.uniform(0, p.theta_max, 40)]:
-        near, exact = FeedForward(p, theta_grid, ph, fast).at_target(float(target))
+        near, exact = FeedForward(p, fast).at_target(float(target))
         assert near == float(np.interp(target, theta_grid, table))
         want = float(feedforward_current(target, p))
         assert (math.isnan(exact) and math.isnan(want)) or exact == pytest.approx(want, rel=REL)
