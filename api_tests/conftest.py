@@ -95,9 +95,10 @@ def live_server(settings: Settings) -> Iterator[ThreadServer]:
 
 
 def free_port() -> int:
+    """A free loopback port (the one helper of the API and browser tests)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        return int(s.getsockname()[1])
 
 
 class ProcessServer:

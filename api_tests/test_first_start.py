@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -24,14 +23,10 @@ import pytest
 from server.cli import build_parser
 from server.settings import Settings
 
+from .conftest import free_port
+
 ROOT = Path(__file__).resolve().parent.parent
 SIM = {"scenario": {"kind": "feedforward_step", "target": "80 deg", "t_end": 1.0}}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager
@@ -80,7 +75,7 @@ def _wait_health(proc: subprocess.Popen[bytes], url: str, log: Path, ceiling: fl
 def test_fresh_install_answers_on_the_scipy_path_then_switches(tmp_path: Path) -> None:
     cache = tmp_path / "numba-cache"
     cache.mkdir()
-    port = _free_port()
+    port = free_port()
     with _serve(tmp_path, port, NUMBA_CACHE_DIR=str(cache)) as (proc, url, t0):
         log = tmp_path / f"server-{port}.log"
         health = _wait_health(proc, url, log)
@@ -106,12 +101,13 @@ def test_fresh_install_answers_on_the_scipy_path_then_switches(tmp_path: Path) -
         r = httpx.post(url + "/api/simulate", json=SIM, timeout=60)
         assert r.status_code == 200 and r.json()["solver_path"] == "compiled"
         assert r.json()["scenario"]["solver"]["method"] == "Rodas4"
-        # the child filled the cache dir we gave it
+        # the child filled the cache dir we gave it, and the log says it compiled
         assert any(cache.rglob("*.nbi")), "numba's cache in NUMBA_CACHE_DIR stayed empty"
+        assert "compiled the model's fast path" in log.read_text(), log.read_text()[-3000:]
 
 
 def test_two_servers_on_one_host_with_only_the_port_different(tmp_path: Path) -> None:
-    a, b = _free_port(), _free_port()
+    a, b = free_port(), free_port()
     with _serve(tmp_path, a) as (pa, ua, _), _serve(tmp_path, b) as (pb, ub, _):
         for proc, url, port in ((pa, ua, a), (pb, ub, b)):
             _wait_health(proc, url, tmp_path / f"server-{port}.log")

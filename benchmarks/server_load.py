@@ -11,7 +11,6 @@ import asyncio
 import contextlib
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -21,13 +20,9 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from .load_test import free_port
+
 BODY = {"scenario": {"kind": "feedforward_step", "target": "80 deg", "t_end": 3.0}}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager

@@ -101,11 +101,21 @@ def wait(timeout: float | None = None) -> bool:
     return _ready.wait(timeout)
 
 
+def cached_machine_code() -> int:
+    """How many compiled functions' machine code numba's disk cache holds for this version of
+    the compiled path (its ``.nbc`` files, one per compiled signature)."""
+    from model._jit import CACHE_DIR
+
+    folder = Path(CACHE_DIR)
+    return sum(1 for _ in folder.rglob("*.nbc")) if folder.is_dir() else 0
+
+
 def _warm() -> None:
     from model.system import warm_up
 
     t0 = time.monotonic()
     try:
+        before = cached_machine_code()
         # the child compiles and writes numba's disk cache; it holds nothing in this process
         done = subprocess.run(
             [sys.executable, "-c", CHILD], cwd=ROOT, capture_output=True, text=True, check=False
@@ -113,8 +123,10 @@ def _warm() -> None:
         if done.returncode != 0:
             log.warning("compiling the fast path in a child process failed: %s", done.stderr[-2000:])
         took = time.monotonic() - t0
-        if took > 2.0:
+        if cached_machine_code() > before:  # the child compiled (the cache had none, or not all)
             log.warning("compiled the model's fast path in %.0f s (cached on disk for later starts)", took)
+        else:
+            log.info("the model's fast path was in the disk cache (checked in %.1f s)", took)
         warm_up()  # loads from the cache the child filled (or, had it failed, compiles here)
         settle_heap()
         _ready.set()
