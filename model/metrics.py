@@ -247,26 +247,27 @@ def step_metrics(t: Any, y: Any, *, t_step: float = 0.0) -> StepMetrics:
     y_init, y_final = float(y[0]), float(y[-1])
     scale = abs(y_final - y_init)
     k, crossed, settled, s_max, s_min = _scan_now(t, y)
-    peak, peak_time = float(y[k]), float(t[k] - t_step)
+    peak, peak_time = float(y[k]), float(t[k]) - t_step
     if scale <= 1e-12 * max(1.0, abs(y_final)):
         return StepMetrics(y_init, y_final, None, 0.0, 0.0, None, 0.0, 0.0, peak, peak_time)
-    t10, t63, t90 = (_opt(c) for c in crossed)
-    reason, detail = _unsettled(t, y, scale, late=math.isnan(settled[0]))
+    t10, t63, t90 = (None if math.isnan(c) else c for c in crossed.tolist())
+    st2, st5 = settled.tolist()
+    reason, detail = _unsettled(t, y, scale, late=math.isnan(st2))
     ok = reason is None
     return StepMetrics(
-        initial_value=y_init,
-        final_value=y_final,
-        rise_time=None if t10 is None or t90 is None else t90 - t10,
-        settling_time_2pct=_opt(settled[0]) if ok else None,
-        settling_time_5pct=_opt(settled[1]) if ok else None,
-        t63=None if t63 is None else t63 - t_step,
-        overshoot_pct=float(max(0.0, (s_max - 1.0) * 100.0)),
-        undershoot_pct=float(max(0.0, -s_min * 100.0)),
-        peak=peak,
-        peak_time=peak_time,
-        settled=ok,
-        reason=reason,
-        detail=detail,
+        y_init,
+        y_final,
+        None if t10 is None or t90 is None else t90 - t10,  # rise_time
+        _opt(st2) if ok else None,  # settling_time_2pct
+        _opt(st5) if ok else None,  # settling_time_5pct
+        None if t63 is None else t63 - t_step,
+        max(0.0, (float(s_max) - 1.0) * 100.0),  # overshoot_pct
+        max(0.0, -float(s_min) * 100.0),  # undershoot_pct
+        peak,
+        peak_time,
+        ok,  # settled
+        reason,
+        detail,
     )
 
 

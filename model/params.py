@@ -127,7 +127,7 @@ def field_group(model: type[BaseModel], name: str) -> str | None:
 
 def check_physical(model: type[BaseModel], name: str, value: Any, *, parse: bool) -> Any:
     """Parse a unit string and check the range; the one place where a physical value is vetted."""
-    meta = field_meta(model, name)
+    meta = _field_meta(model, name)  # read only
     if not meta or value is None:
         return value
     unit, display = meta["unit"], meta["display_unit"]

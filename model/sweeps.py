@@ -95,6 +95,9 @@ def _with_numbers(base: ServoParams, updates: Mapping[str, float]) -> ServoParam
     return base.model_copy(update=vetted)
 
 
+_PHYSICAL = frozenset(n for n in ServoParams.model_fields if field_meta(ServoParams, n))  # with units
+
+
 def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] = ()) -> ServoParams:
     """``base`` with the overrides of ``case``; ``hold=["n"]`` keeps n by scaling d2.
 
@@ -102,10 +105,7 @@ def apply_case(base: ServoParams, case: Mapping[str, Any], hold: Sequence[str] =
     path of :func:`_with_numbers`; anything else (unit strings, choices) the full validation.
     """
     numeric = all(
-        name in ServoParams.model_fields
-        and bool(field_meta(ServoParams, name))
-        and isinstance(v, (int, float))
-        and not isinstance(v, bool)
+        name in _PHYSICAL and isinstance(v, (int, float)) and not isinstance(v, bool)
         for name, v in case.items()
     )
     params = _with_numbers(base, case) if numeric else ServoParams.with_values(base, **case)

@@ -913,7 +913,7 @@ def _iterate(
             )
         if t.size:
             X = X.copy()
-            X[1] = np.clip(X[1], 0.0, ctx.stroke)
+            X[1].clip(0.0, ctx.stroke, out=X[1])  # np.clip, in place
             yield t, X
     stats.update(run.stats(), method=method)
 
