@@ -1471,6 +1471,17 @@ def start_mode(ctx: Any, x: np.ndarray, t0: float = 0.0) -> int:
     return int(initial_mode(np.asarray(x, dtype=float), P, ctx.theta_grid, ctx.y_grid))
 
 
+def sample_times(t: Any) -> np.ndarray:
+    """``t`` as the compiled functions take sample times: contiguous float64, read-only (a view;
+    the caller's array is left as it was). numba compiles one machine code per argument type, and
+    a writable array is another type than a read-only one: the cached output grid
+    (:func:`model.system.time_grid`) is read-only, and a live session's or a caller's own times
+    would otherwise compile the whole driver a second time (half a minute, in that process)."""
+    v = np.ascontiguousarray(t, dtype=float).view()
+    v.flags.writeable = False
+    return v
+
+
 class CompiledRun:
     """One hybrid integration on the compiled path, advanced chunk by chunk.
 
@@ -1485,7 +1496,7 @@ class CompiledRun:
         sv = ctx.sc.solver
         self.P, self.times, self.values = ctx.packed
         self.th, self.yg, self.iff = ctx.theta_grid, ctx.y_grid, ctx.iff_table
-        self.t_eval = np.ascontiguousarray(t_eval, dtype=float)
+        self.t_eval = sample_times(t_eval)
         self.X = np.empty((5, self.t_eval.size))
         self.x = np.array(x0, dtype=float)
         self.atol = np.ascontiguousarray(atol, dtype=float)

@@ -1051,7 +1051,7 @@ def series_compiled(
     P, times, values = ctx.packed
     out = np.empty((8, t.size))
     compiled.series_into(
-        np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float), P, np.empty_like(P),
+        compiled.sample_times(t), np.ascontiguousarray(X, dtype=float), P, np.empty_like(P),
         ctx.packed_schedule[0], ctx.theta_grid, ctx.y_grid, ctx.iff_table, times, values, np.empty(5), out,
         full,
     )  # fmt: skip

@@ -106,3 +106,22 @@ def test_other_numba_users_keep_their_cache_dir():
     from numba.core import config
 
     assert os.environ.get("NUMBA_CACHE_DIR", "") == config.CACHE_DIR
+
+
+def test_a_live_step_and_a_callers_own_times_use_the_warm_up_s_machine_code():
+    """The warm-up (one simulate) compiles or loads the driver and the series once: a live
+    session's advance() and a simulate() given its own writable sample times take the same
+    argument types, so neither compiles them again (half a minute, in a server's own process)."""
+    import numpy as np
+
+    from model import Scenario, ServoParams, compiled, simulate
+    from model.system import advance, initial_state, make_context, warm_up
+
+    warm_up()
+    before = (len(compiled.integrate_chunk.signatures), len(compiled.series_into.signatures))
+    p, sc = ServoParams(), Scenario(kind="angle_step", t_end=0.2)
+    ctx = make_context(p, sc)
+    advance(ctx, initial_state(ctx), 0, 0.0, 0.01)
+    simulate(p, sc, t_eval=np.linspace(0.0, 0.2, 41))
+    after = (len(compiled.integrate_chunk.signatures), len(compiled.series_into.signatures))
+    assert after == before, "a second machine code was compiled for a writable array"
