@@ -1064,7 +1064,7 @@ def series_compiled(
     }  # fmt: skip
 
 
-METRIC_READS = ("p2", "current", "y", "v", "theta")  # what run_metrics reads
+METRIC_READS = ("p2", "current", "y", "v", "theta")  # what run_metrics reads, with the states p2, y, v
 
 
 def _check_finite(X: np.ndarray) -> None:
