@@ -25,6 +25,13 @@ decoration affects these functions only. ``tests/test_jit_cache.py`` checks that
 compiled function reads from is listed here, and that the directory follows the sources and
 ``NUMBA_CACHE_DIR``.
 
+Division by zero. The functions are compiled with ``error_model="numpy"``: a division by zero
+gives inf or NaN, as numpy's arrays do, instead of raising from inside compiled code. The
+integrator rejects a step whose solution is not finite (and retries it smaller), and a run whose
+states leave the finite numbers is a :class:`model.system.ModelError`, so nothing is lost; and
+no division carries a test of its divisor (2 % of a run). The numbers are otherwise the same, to
+the bit. ``tests/test_fast_accuracy.py`` checks a twin's division by zero.
+
 No reference counting. The functions are compiled with ``_nrt=False`` (numba's runtime off):
 they allocate nothing (their callers pass every array, :func:`model.rodas4.workspace`), and no
 array handed from one compiled function to another then costs an atomic increment and decrement
@@ -115,7 +122,7 @@ def jit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
         saved = getattr(config, "CACHE_DIR")  # noqa: B009 (numba sets its config names at run time)
         setattr(config, "CACHE_DIR", CACHE_DIR)  # noqa: B010
         try:
-            return njit(cache=True, _nrt=NRT, **options)(func)  # type: ignore[call-overload]
+            return njit(cache=True, _nrt=NRT, error_model="numpy", **options)(func)  # type: ignore[call-overload]
         finally:
             setattr(config, "CACHE_DIR", saved)  # noqa: B010
 

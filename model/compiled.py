@@ -460,6 +460,61 @@ def feedforward_into(ph, P, out):
 
 
 @jit(inline="always")
+def np_interp2(x, x0, x1, f0, f1):
+    """``np.interp(x, [x0, x1], [f0, f1])`` for x0 < x1, to the bit: numpy's own formula (the
+    slope, then ``slope * (x - x0) + f0``) and its special cases (the ends held, a node's value
+    exact, a NaN retried from the right node). :func:`interp`, the right-hand side's, rounds
+    otherwise; this one serves values that numpy computes on the reference path."""
+    if x < x0:
+        return f0
+    if x >= x1:
+        return f1
+    if x == x0:
+        return f0
+    slope = (f1 - f0) / (x1 - x0)
+    r = slope * (x - x0) + f0
+    if math.isnan(r):
+        r = slope * (x - x1) + f1
+        if math.isnan(r) and f0 == f1:
+            r = f0
+    return r
+
+
+@jit()
+def feedforward_at(target, tg, ph, ph_target, P, grid, p_lo, out):
+    """Twin of :meth:`model.system.FeedForward.at_target`, in one call: ``out[0]`` the clipped
+    feed-forward table's value at ``target`` (``np.interp`` over the two table points around it),
+    ``out[1]`` the exact current that holds ``ph_target`` (NaN out of reach). ``grid``: the table
+    if it is built (its two points are read), else any array of another length (the two points
+    are computed from ``ph``, as the table computes them). A point out of the valve's reach is
+    clipped as :func:`model.system._clipped` clips it, to 0 at or below ``p_lo`` (p2 at 0 mA) and
+    to i_max above; a NaN ``p_lo`` where a point needs it: ``out[2] = 1`` and nothing else is
+    written (call again with it), else ``out[2] = 0``."""
+    n = tg.shape[0]
+    j = 0  # np.searchsorted(tg, target, side="right") - 1, within 0 .. n - 2
+    if target >= tg[n - 1]:
+        j = n - 2
+    elif target >= tg[0]:
+        j = min(bracket(target, tg), n - 2)
+    if grid.shape[0] == n:
+        f0, f1 = grid[j], grid[j + 1]
+    else:
+        f0 = current_for_gap(gap_for_pressure(ph[j], P), P)
+        f1 = current_for_gap(gap_for_pressure(ph[j + 1], P), P)
+        if math.isnan(f0) or math.isnan(f1):
+            if math.isnan(p_lo):
+                out[2] = 1.0
+                return
+            if math.isnan(f0):
+                f0 = 0.0 if ph[j] <= p_lo else P[I_IMAX]
+            if math.isnan(f1):
+                f1 = 0.0 if ph[j + 1] <= p_lo else P[I_IMAX]
+    out[0] = np_interp2(target, tg[j], tg[j + 1], f0, f1)
+    out[1] = current_for_gap(gap_for_pressure(ph_target, P), P)
+    out[2] = 0.0
+
+
+@jit(inline="always")
 def gap(i, P):
     """Twin of :func:`model.torque_motor.gap`."""
     return max(P[I_LC0] - (P[I_TMA] * i**2 + P[I_TMB] * i + P[I_TMC]), 0.0)
@@ -1065,6 +1120,8 @@ if set(HEALTHY) - set(_CHANGE_SLOTS):
 def pack_schedule(schedule: Any) -> tuple[np.ndarray, np.ndarray]:
     """A :class:`model.inputs.Schedule` as the compiled path reads it: the table of rows (slot,
     t0, t1, v0, v1), in onset order, and the sorted time events."""
+    if not schedule.rows:  # most runs: nothing changes
+        return np.zeros((0, 5)), np.zeros(0)
     CH = np.array([[_CHANGE_SLOTS[r.name], r.t0, r.t1, r.v0, r.v1] for r in schedule.rows], dtype=float)
     return CH.reshape(-1, 5), np.array(schedule.breaks, dtype=float)
 

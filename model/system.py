@@ -228,7 +228,12 @@ def _profile_rate(pr: Profile, t: float) -> float:
 
 def _compiled_ready() -> bool:
     """Whether this process has the compiled twins that the tables use (compiled or loaded)."""
-    twins = (compiled.static_pressure, compiled.feedforward_into, compiled.derive_into)
+    twins = (
+        compiled.static_pressure,
+        compiled.feedforward_into,
+        compiled.feedforward_at,
+        compiled.derive_into,
+    )
     return all(f.overloads for f in twins)
 
 
@@ -350,6 +355,15 @@ class FeedForward:
         out = self._at.get(target)
         if out is None:
             p, tg = self.p, self.theta_grid
+            if self.fast:  # the same chain, in one compiled call (compiled.feedforward_at)
+                P, got = compiled._pack_params_cached(p), np.empty(3)
+                table = _NO_TABLE if self._grid is None else self._grid
+                args = (float(target), tg, self.ph, _holding_at(p, target), P, table)
+                compiled.feedforward_at(*args, math.nan, got)
+                if got[2]:  # a table point out of reach: clipped against p2 at 0 mA
+                    compiled.feedforward_at(*args, _p_lo(p, True), got)
+                out = self._at[target] = (float(got[0]), float(got[1]))
+                return out
             j = min(max(int(np.searchsorted(tg, target, side="right")) - 1, 0), tg.size - 2)
             # one pass over the two table points and the target: the chain is element by element
             ph = np.array([self.ph[j], self.ph[j + 1], _holding_at(p, target)])
@@ -988,6 +1002,7 @@ def warm_up() -> None:
     # waits for a compile
     compiled.static_pressure(float(gap(0.0, p)), compiled.pack_params(p))
     compiled.feedforward_into(np.array([p.p1 * 0.9]), compiled.pack_params(p), np.empty(1))
+    FeedForward(p, fast=True).at_target(1.0)  # compiled.feedforward_at, with the types it is given
     metrics_warm_up()
     simulate(p, Scenario(kind="angle_step", t_end=0.05))
 

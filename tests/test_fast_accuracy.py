@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from model import Scenario, ServoParams, simulate
 from model import compiled as C
@@ -385,6 +387,39 @@ def test_feedforward_twin(p):
     np.testing.assert_allclose(got, want, rtol=REL, atol=1e-15)
 
 
+def test_a_twin_divides_by_zero_as_numpy_does():
+    """The compiled functions take numpy's error model (model._jit): Eq. 1 with no current
+    dependence at all divides by zero and gives a current out of range (NaN), not an exception
+    from inside compiled code."""
+    P = C.pack_params(ServoParams()).copy()
+    P[C.I_TMA] = P[C.I_TMB] = 0.0
+    assert math.isnan(C.current_for_gap(1e-4, P))
+
+
+_VALUES = st.one_of(
+    st.floats(-1e3, 1e3, allow_nan=False),
+    st.sampled_from([0.0, -0.0, 1e-300, math.inf, -math.inf, math.nan]),
+)
+
+
+@given(
+    x0=st.floats(-10.0, 10.0),
+    width=st.floats(1e-12, 10.0),
+    f0=_VALUES,
+    f1=_VALUES,
+    s=st.one_of(st.floats(-0.5, 1.5), st.sampled_from([0.0, 1.0])),
+)
+def test_np_interp2_is_numpys_interpolation_to_the_bit(x0, width, f0, f1, s):
+    """The twin that serves numpy's numbers on the compiled path (the feed-forward at a target):
+    ``np.interp`` over two points, to the bit, at the nodes, beyond the ends and with values
+    that are infinite or NaN."""
+    x1 = x0 + width
+    x = x0 + s * (x1 - x0) if s not in (0.0, 1.0) else (x0 if s == 0.0 else x1)
+    want = float(np.interp(x, [x0, x1], [f0, f1]))
+    got = C.np_interp2(x, x0, x1, f0, f1)
+    assert (math.isnan(got) and math.isnan(want)) or got == want, (got, want)
+
+
 @pytest.mark.parametrize("fast", [True, False], ids=["compiled", "reference"])
 @pytest.mark.parametrize(
     "p", [*PRESETS, ServoParams(d1="0.6 mm"), ServoParams(p1="150 kPa"), ServoParams(T2="450 K")]
@@ -392,7 +427,8 @@ def test_feedforward_twin(p):
 def test_the_feedforward_at_a_target_is_the_tables_value_there(p, fast):
     """A law with a target builds no 2001-point table: its feed-forward, from the two table
     points around the target, equals the table's interpolation bit for bit (clipped points
-    included), and its exact current equals the component chain's."""
+    included: the compiled twin, compiled.feedforward_at, then takes p2 at 0 mA in a second
+    call), and its exact current equals the component chain's."""
     from model.system import FeedForward, _linkage_tables, _tables_of, feedforward_current
 
     theta_grid = _linkage_tables(p)[0]
@@ -401,6 +437,10 @@ def test_the_feedforward_at_a_target_is_the_tables_value_there(p, fast):
     for target in [0.0, float(p.theta_max), *theta_grid[[1, 1000, 1999]], *rng.uniform(0, p.theta_max, 40)]:
         near, exact = FeedForward(p, fast).at_target(float(target))
         assert near == float(np.interp(target, theta_grid, table))
+        built = FeedForward(p, fast)
+        built.grid  # noqa: B018 (the table built first: its two points are read)
+        b_near, b_exact = built.at_target(float(target))
+        assert b_near == near and (b_exact == exact or (math.isnan(b_exact) and math.isnan(exact)))
         want = float(feedforward_current(target, p))
         assert (math.isnan(exact) and math.isnan(want)) or exact == pytest.approx(want, rel=REL)
 
