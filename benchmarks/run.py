@@ -276,6 +276,7 @@ def bench_dask(args: argparse.Namespace) -> None:
     """CPU per case of a Monte Carlo on a local Dask cluster (the workers' whole process CPU,
     summed over the workers, over the cases), beside the CPU of one warm run in this process."""
     try:
+        import dask
         from distributed import Client, LocalCluster
     except ImportError:
         row("dask Monte Carlo", "skipped", "", "", "distributed not installed")
@@ -284,7 +285,10 @@ def bench_dask(args: argparse.Namespace) -> None:
     from model.system import warm_up
 
     n = args.mc_cases
-    print(f"\n[dask] Monte Carlo, {n:,} cases (p1 +-10 kPa, T2 sigma 5 K, d1 +-0.02 mm), angle_step 3 s")
+    print(
+        f"\n[dask] Monte Carlo, {n:,} cases (p1 +-10 kPa, T2 sigma 5 K, d1 +-0.02 mm), angle_step 3 s; "
+        f"the workers' sampling profiler {args.dask_profiler}"
+    )
     base, sc, names, values = mc_problem(n)
     bd, sd = base.model_dump(), sc.model_dump()
     tasks = [(bd, names, values[a : a + MC_CASES_PER_TASK], sd) for a in range(0, n, MC_CASES_PER_TASK)]
@@ -299,8 +303,10 @@ def bench_dask(args: argparse.Namespace) -> None:
     base_cpu = (time.process_time() - c0) / runs
     row("in process: one warm run, angle_step 3 s (CPU)", f"{base_cpu * 1e3:.2f} ms", "", "", "the baseline")
     times: dict[int, float] = {}
+    profiler = {"distributed.worker.profile.enabled": args.dask_profiler == "on"}  # the workers inherit it
     for workers in args.dask_workers:
         with (
+            dask.config.set(profiler),
             LocalCluster(
                 n_workers=workers,
                 threads_per_worker=1,
@@ -371,6 +377,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument(
         "--dask-workers", default="1,2", help="the Dask clusters to run, by worker count (default 1,2)"
+    )
+    ap.add_argument(
+        "--dask-profiler",
+        choices=("off", "on"),
+        default="off",
+        help="Dask's sampling profiler in the workers: off, as docs/tools.md recommends for batch "
+        "workers (it samples every thread's stack every 10 ms), or on (Dask's default)",
     )
     ap.add_argument("--only", default="single,accuracy,sweep,dask,server", help="comma-separated sections")
     ap.add_argument("--single-seconds", type=float, default=None, help="time spent on each single figure")
