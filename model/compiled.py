@@ -338,28 +338,17 @@ def _psi_raw(r, k):
 @jit(inline="always")
 def flow_function(r, k, rc=-1.0, a=-1.0):
     """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio and ``a``
-    r^(1/k), if the caller knows them."""
-    r = min(max(r, 0.0), 1.0)
-    if r > PR_LAMINAR:
-        return _psi_raw(PR_LAMINAR, k) * (1.0 - r) / (1.0 - PR_LAMINAR)
-    if rc < 0.0:
-        rc = critical_ratio(k)
-    if r <= rc:
-        return _psi_raw(rc, k)  # choked
-    return _psi_of(r, a, k) if a >= 0.0 else _psi_raw(r, k)
+    r^(1/k), if the caller knows them. The value of :func:`flow_function_slope` (compiled
+    inline, the unused slope costs nothing)."""
+    return flow_function_slope(r, k, rc, a)[0]
 
 
 @jit(inline="always")
 def orifice_flow(area, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
     """Twin of :func:`model.flow.orifice_flow` (scalar); ``apa``, ``apb`` = pa^(1/k), pb^(1/k)
-    if the caller knows them: (pd/pu)^(1/k) is then a division, not a power."""
-    if pa >= pb:
-        pu, pd, tu, sgn, au, ad = pa, pb, ta, 1.0, apa, apb
-    else:
-        pu, pd, tu, sgn, au, ad = pb, pa, tb, -1.0, apb, apa
-    r = pd / max(pu, P_FLOOR)
-    a = ad / au if (au > 0.0 and ad >= 0.0 and pu >= P_FLOOR) else -1.0
-    return sgn * (cd * area * pu / math.sqrt(R * tu) * flow_function(r, k, rc, a))
+    if the caller knows them: (pd/pu)^(1/k) is then a division, not a power. The value of
+    :func:`orifice_flow_slope`."""
+    return orifice_flow_slope(area, area, cd, pa, ta, pb, tb, k, R, rc, apa, apb)[0]
 
 
 @jit(inline="always")
@@ -542,12 +531,8 @@ def piston_load(theta, P):
 
 @jit(inline="always")
 def dy_dtheta(theta, P):
-    """Twin of :func:`model.linkage.dy_dtheta`."""
-    l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
-    e = P[I_E]  # l2 sin(b0) - l1 sin(g0), the pin's lateral offset (pack_params)
-    h = e - l2 * math.sin(theta + b0)
-    root = math.sqrt(max(l1**2 - h**2, ROOT_FLOOR))
-    return l2 * math.sin(theta + b0) - h * l2 * math.cos(theta + b0) / root
+    """Twin of :func:`model.linkage.dy_dtheta`: the value of :func:`dy_dtheta_slope`."""
+    return dy_dtheta_slope(theta, P)[0]
 
 
 @jit(inline="always")
@@ -564,11 +549,8 @@ def drive_force(p2, y, theta, P):
 
 @jit(inline="always")
 def friction_force(v, P):
-    """Twin of :func:`model.actuator.friction_force`."""
-    sgn = math.tanh(v / P[I_VSM])
-    if P[I_FRICTION] > 0.5:  # stribeck, stick_slip
-        return (P[I_FC] + (P[I_FS] - P[I_FC]) * math.exp(-((v / P[I_VST]) ** 2))) * sgn
-    return P[I_FC] * sgn
+    """Twin of :func:`model.actuator.friction_force`: the value of :func:`friction_slope`."""
+    return friction_slope(v, P)[0]
 
 
 @jit(inline="always")
@@ -632,18 +614,9 @@ def bracket(x, xp):
 
 @jit(inline="always")
 def interp(x, xp, fp):
-    """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held)."""
-    n = xp.shape[0]
-    if x <= xp[0]:
-        return fp[0]
-    if x >= xp[n - 1]:
-        return fp[n - 1]
-    lo = bracket(x, xp)
-    hi = lo + 1
-    dx = xp[hi] - xp[lo]
-    if dx == 0.0:
-        return fp[lo]
-    return fp[lo] + (fp[hi] - fp[lo]) * ((x - xp[lo]) / dx)
+    """Twin of ``np.interp`` for a scalar x and increasing xp (binary search, ends held; its own
+    rounding, see :func:`np_interp2`): the value of :func:`interp_slope`."""
+    return interp_slope(x, xp, fp)[0]
 
 
 @jit(inline="always")
@@ -691,28 +664,11 @@ def scheduled_gains(sp, P):
 @jit(inline="always")
 def command_at(t, x, theta, P, th_grid, iff_grid, times, values):
     """Twin of :func:`model.system.command` at one time, given theta = ctx.theta(y):
-    (current, setpoint, integrator rate)."""
-    sp, i_set = law_value(t, P, times, values)
-    if P[I_CLOSED] < 0.5:
-        return i_set, sp, 0.0
-    if not math.isnan(i_set):
-        return i_set, sp, 0.0
-    v, xi = x[2], x[3]
-    e = sp - (theta + P[I_SBIAS])  # the angle the sensor reports (sensor_bias)
-    if P[I_FF] < 0.5:
-        ff = 0.0
-    elif P[I_HAS_TARGET] > 0.5:
-        ff = P[I_FFC]  # interp(target, th_grid, iff_grid), the same for the whole run (pack)
-    else:
-        ff = interp(sp, th_grid, iff_grid)
-    if P[I_NSCHED] > 0.0:
-        kp, ki, kd = scheduled_gains(sp, P)
-    else:
-        kp, ki, kd = P[I_KP], P[I_KI], P[I_KD]
-    u = ff + kp * e + ki * xi - kd * v / dy_dtheta(theta, P)
-    i = min(max(u, 0.0), P[I_IMAX])
-    windup = (u >= P[I_IMAX] and e > 0) or (u <= 0.0 and e < 0)
-    dxi = 0.0 if (windup or ki == 0.0) else e
+    (current, setpoint, integrator rate). The values of :func:`command_slope` (the unused
+    derivatives compile away)."""
+    i, sp, dxi, _di_dy, _di_dv, _di_dxi, _dxi_dy = command_slope(
+        t, x, theta, 0.0, P, th_grid, iff_grid, times, values
+    )  # fmt: skip
     return i, sp, dxi
 
 
@@ -759,12 +715,14 @@ def rhs_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out):
 # roots and sines. tests/test_jacobian.py checks both against rhs_into.
 @jit(inline="always")
 def flow_function_slope(r, k, rc, a=-1.0):
-    """:func:`flow_function` (the same value) and its derivative in r: (psi, dpsi/dr)."""
-    if r < 0.0 or r > 1.0:  # clipped: flat
-        return flow_function(r, k, rc, a), 0.0
+    """The flow function psi(r) (:func:`flow_function`'s value, its one home) and its derivative
+    in r: (psi, dpsi/dr); r is clipped to 0..1, where psi is flat outside (the clipped r, 0 or 1,
+    takes the choked or the laminar branch)."""
+    flat = r < 0.0 or r > 1.0
+    r = min(max(r, 0.0), 1.0)
     if r > PR_LAMINAR:
         psi_l = _psi_raw(PR_LAMINAR, k)
-        return psi_l * (1.0 - r) / (1.0 - PR_LAMINAR), -psi_l / (1.0 - PR_LAMINAR)
+        return psi_l * (1.0 - r) / (1.0 - PR_LAMINAR), 0.0 if flat else -psi_l / (1.0 - PR_LAMINAR)
     if rc < 0.0:
         rc = critical_ratio(k)
     if r <= rc:
@@ -782,9 +740,9 @@ def flow_function_slope(r, k, rc, a=-1.0):
 
 @jit(inline="always")
 def orifice_flow_slope(area, area2, cd, pa, ta, pb, tb, k, R, rc=-1.0, apa=-1.0, apb=-1.0):
-    """:func:`orifice_flow` at ``area`` and at ``area2`` (the same values: two orifices between
-    the same pressures) and the flow's derivatives per unit area: (Q, Q2, u, du/dpa, du/dpb), the
-    flow being area * u."""
+    """The orifice flow (:func:`orifice_flow`'s value, its one home) at ``area`` and at
+    ``area2`` (two orifices between the same pressures) and the flow's derivatives per unit area:
+    (Q, Q2, u, du/dpa, du/dpb), the flow being area * u."""
     if pa >= pb:
         pu, pd, tu, sgn, au, ad = pa, pb, ta, 1.0, apa, apb
     else:
@@ -842,7 +800,8 @@ def piston_load_slope(theta, P):
 
 @jit(inline="always")
 def dy_dtheta_slope(theta, P):
-    """:func:`dy_dtheta` (the same value) and its derivative in theta: (dy/dtheta, d2y/dtheta2)."""
+    """dy/dtheta of the four-bar linkage (:func:`dy_dtheta`'s value, its one home) and its
+    derivative in theta: (dy/dtheta, d2y/dtheta2)."""
     l1, l2, b0 = P[I_L1], P[I_L2], P[I_B0]
     s, c = math.sin(theta + b0), math.cos(theta + b0)
     h = P[I_E] - l2 * s
@@ -856,7 +815,8 @@ def dy_dtheta_slope(theta, P):
 
 @jit(inline="always")
 def friction_slope(v, P):
-    """:func:`friction_force` (the same value) and its derivative in v: (F, dF/dv)."""
+    """The friction force (:func:`friction_force`'s value, its one home) and its derivative in
+    v: (F, dF/dv)."""
     sgn = math.tanh(v / P[I_VSM])
     dsgn = (1.0 - sgn * sgn) / P[I_VSM]
     if P[I_FRICTION] > 0.5:  # stribeck, stick_slip
@@ -868,8 +828,8 @@ def friction_slope(v, P):
 
 @jit(inline="always")
 def interp_slope(x, xp, fp):
-    """:func:`interp` (the same value) and its slope: (value, the slope of the segment
-    :func:`bracket` picks; 0 where the ends are held)."""
+    """The table's interpolation (:func:`interp`'s value, its one home) and its slope: (value,
+    the slope of the segment :func:`bracket` picks; 0 where the ends are held)."""
     n = xp.shape[0]
     if x <= xp[0]:
         return fp[0], 0.0
@@ -885,11 +845,13 @@ def interp_slope(x, xp, fp):
 
 @jit(inline="always")
 def command_slope(t, x, theta, dth, P, th_grid, iff_grid, times, values):
-    """:func:`command_at`'s current and integrator rate (the same values) and their partial
-    derivatives: (i, di/dy, di/dv, di/dxi, dxi/dt, d(dxi/dt)/dy); ``dth`` = dtheta/dy."""
+    """The command at one time (:func:`command_at`'s values, their one home: the law's, or the
+    PID's with its feed-forward, gains, clipping and anti-windup) and the partial derivatives of
+    the current and the integrator rate: (i, setpoint, dxi/dt, di/dy, di/dv, di/dxi,
+    d(dxi/dt)/dy); ``dth`` = dtheta/dy at theta."""
     sp, i_set = law_value(t, P, times, values)
     if P[I_CLOSED] < 0.5 or not math.isnan(i_set):
-        return i_set, 0.0, 0.0, 0.0, 0.0, 0.0  # a current the law sets: no feedback
+        return i_set, sp, 0.0, 0.0, 0.0, 0.0, 0.0  # a current the law sets: no feedback
     v, xi = x[2], x[3]
     e = sp - (theta + P[I_SBIAS])
     if P[I_FF] < 0.5:
@@ -909,9 +871,11 @@ def command_slope(t, x, theta, dth, P, th_grid, iff_grid, times, values):
     active = not (windup or ki == 0.0)
     dxi = e if active else 0.0
     dxi_dy = -dth if active else 0.0
-    if not (0.0 < u < P[I_IMAX]):
-        return i, 0.0, 0.0, 0.0, dxi, dxi_dy  # clipped to 0 .. i_max
-    return i, (kd * v * dd / (d * d) - kp) * dth, -kd / d, ki, dxi, dxi_dy
+    inside = 0.0 < u < P[I_IMAX]  # not clipped to 0 .. i_max: the current follows u
+    di_dy = (kd * v * dd / (d * d) - kp) * dth if inside else 0.0
+    di_dv = -kd / d if inside else 0.0
+    di_dxi = ki if inside else 0.0
+    return i, sp, dxi, di_dy, di_dv, di_dxi, dxi_dy
 
 
 @jit(inline="always")
@@ -927,7 +891,7 @@ def jacobian_into(t, x, mode, P, th_grid, y_grid, iff_grid, times, values, out, 
         for c in range(5):
             jac[r, c] = 0.0
     theta, dth = interp_slope(y, y_grid, th_grid)
-    i_cmd, di_dy, di_dv, di_dxi, dxi, dxi_dy = command_slope(
+    i_cmd, _sp, dxi, di_dy, di_dv, di_dxi, dxi_dy = command_slope(
         t, x, theta, dth, P, th_grid, iff_grid, times, values
     )  # fmt: skip
     tau = P[I_TAUTM]
