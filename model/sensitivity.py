@@ -141,7 +141,9 @@ def _one(prob: dict[str, Any], y: np.ndarray, step: int, column: str, seed: int)
         return {**res, "S1": None, "ST": None, "reason": f"{column} does not vary over the runs"}
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        si = sobol.analyze(prob, yk, calc_second_order=True, seed=seed)
+        # the bootstrap of the confidence intervals from a Generator: SALib seeds it only for a
+        # truthy seed, so an int seed of 0 would leave it unseeded (intervals differing run to run)
+        si = sobol.analyze(prob, yk, calc_second_order=True, seed=np.random.default_rng(seed))
     names = prob["names"]
     for key in ("S1", "S1_conf", "ST", "ST_conf"):
         res[key] = {n: float(v) for n, v in zip(names, si[key], strict=True)}

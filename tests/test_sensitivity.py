@@ -47,6 +47,21 @@ def test_indices_of_a_linear_function_are_its_variance_shares():
     assert res["ranking"] == ["T2", "p1", "d1"] and res["runs_excluded"] == 0 and "note" not in res
 
 
+@pytest.mark.parametrize("seed", [0, 7])
+def test_the_confidence_intervals_are_reproducible(seed):
+    """The same rows and seed give the same intervals (their bootstrap is seeded, seed 0 too), and
+    another seed other intervals."""
+    base = ServoParams()
+    cases = saltelli_cases(base, TOL, 64, seed=seed)
+    y = np.array([c["p1"] + 3 * c["T2"] for c in cases])
+    a, b, c = (
+        indices(base, TOL, rows_of(cases, y), outputs=["response_time"], seed=s)["response_time"]
+        for s in (seed, seed, seed + 1)
+    )
+    assert a["S1_conf"] == b["S1_conf"] and a["ST_conf"] == b["ST_conf"]
+    assert a["S1_conf"] != c["S1_conf"]
+
+
 def test_runs_without_a_response_time_are_counted_and_left_out():
     base = ServoParams()
     cases = saltelli_cases(base, TOL, 64)
