@@ -82,6 +82,20 @@ def _clipped_ticks(pg: Any) -> list[str]:
 # --- 8. layout ------------------------------------------------------------------------------------
 
 
+# what sticks out of the panel on its active tab: the panel's own sideways scroll, a tab button, or
+# a box (or its content) past the panel's right edge
+_PANEL_OVERFLOW = """() => {
+  const a = document.querySelector('aside'), edge = a.getBoundingClientRect().right;
+  const out = a.scrollWidth > a.clientWidth + 1 ? [`aside ${a.scrollWidth}/${a.clientWidth} px`] : [];
+  const boxes = [...a.querySelectorAll('.tabs button, .tab.active fieldset, .tab.active > *')];
+  for (const e of boxes) {
+    if (e.scrollWidth > e.clientWidth + 1 || e.getBoundingClientRect().right > edge + 0.5)
+      out.push(`${e.id || e.textContent.trim().slice(0, 20) || e.tagName}`);
+  }
+  return out;
+}"""
+
+
 @pytest.mark.parametrize("size", [(1024, 700), (1400, 900)])
 def test_layout_fits_and_keeps_the_header_and_the_demo_in_view(browser: Any, server: Server, size) -> None:
     w, h = size
@@ -95,6 +109,11 @@ def test_layout_fits_and_keeps_the_header_and_the_demo_in_view(browser: Any, ser
             "#tab-params fieldset", "fs => fs.filter(f => f.scrollWidth > f.clientWidth + 1).length"
         )
         assert over == 0, "a fieldset of the panel overflows"
+        # every tab of the panel fits it: no sideways scroll, the tab buttons and each box inside
+        for tab in ("tab-live", "tab-studies", "tab-fit", "tab-params"):
+            pg.click(f"button[data-tab='{tab}']")
+            wide = pg.evaluate(_PANEL_OVERFLOW)
+            assert wide == [], f"{tab} at {w} px: {wide} overflow the panel"
         kind = pg.eval_on_selector("#sc-kind", "s => s.getBoundingClientRect().right")
         box = pg.eval_on_selector("#tab-params fieldset", "f => f.getBoundingClientRect().right")
         assert kind <= box
