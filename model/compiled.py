@@ -339,7 +339,7 @@ def _psi_raw(r, k):
 def flow_function(r, k, rc=-1.0, a=-1.0):
     """Twin of :func:`model.flow.flow_function` (scalar); ``rc`` the critical ratio and ``a``
     r^(1/k), if the caller knows them. The value of :func:`flow_function_slope` (compiled
-    inline, the unused slope costs nothing)."""
+    inline: the unused slope compiles away, all but about 1 % of a run, docs/performance.md)."""
     return flow_function_slope(r, k, rc, a)[0]
 
 
