@@ -114,6 +114,12 @@ def test_layout_fits_and_keeps_the_header_and_the_demo_in_view(browser: Any, ser
             pg.click(f"button[data-tab='{tab}']")
             wide = pg.evaluate(_PANEL_OVERFLOW)
             assert wide == [], f"{tab} at {w} px: {wide} overflow the panel"
+        # the parameter and gain fields show their whole value (kd = 0.115 mA*s/deg at 1024 px)
+        clipped = pg.eval_on_selector_all(
+            "#tab-params .prow input[type=text], #tab-params .prow input:not([type])",
+            "es => es.filter(e => e.offsetParent && e.scrollWidth > e.clientWidth + 1).map(e => e.id)",
+        )
+        assert clipped == [], f"at {w} px these fields clip their value: {clipped}"
         kind = pg.eval_on_selector("#sc-kind", "s => s.getBoundingClientRect().right")
         box = pg.eval_on_selector("#tab-params fieldset", "f => f.getBoundingClientRect().right")
         assert kind <= box
