@@ -470,15 +470,14 @@ def np_interp2(x, x0, x1, f0, f1):
 
 
 @jit()
-def feedforward_at(target, tg, ph, ph_target, P, grid, p_lo, out):
+def feedforward_at(target, tg, ph, ph_target, P, grid, out):
     """Twin of :meth:`model.system.FeedForward.at_target`, in one call: ``out[0]`` the clipped
     feed-forward table's value at ``target`` (``np.interp`` over the two table points around it),
     ``out[1]`` the exact current that holds ``ph_target`` (NaN out of reach). ``grid``: the table
     if it is built (its two points are read), else any array of another length (the two points
     are computed from ``ph``, as the table computes them). A point out of the valve's reach is
-    clipped as :func:`model.system._clipped` clips it, to 0 at or below ``p_lo`` (p2 at 0 mA) and
-    to i_max above; a NaN ``p_lo`` where a point needs it: ``out[2] = 1`` and nothing else is
-    written (call again with it), else ``out[2] = 0``."""
+    clipped as :func:`model.system._clipped` clips it: to 0 at or below p2 at 0 mA (computed only
+    then, as :func:`model.system._p_lo` computes it), to i_max above."""
     n = tg.shape[0]
     j = 0  # np.searchsorted(tg, target, side="right") - 1, within 0 .. n - 2
     if target >= tg[n - 1]:
@@ -491,16 +490,13 @@ def feedforward_at(target, tg, ph, ph_target, P, grid, p_lo, out):
         f0 = current_for_gap(gap_for_pressure(ph[j], P), P)
         f1 = current_for_gap(gap_for_pressure(ph[j + 1], P), P)
         if math.isnan(f0) or math.isnan(f1):
-            if math.isnan(p_lo):
-                out[2] = 1.0
-                return
+            p_lo = static_pressure(gap(0.0, P), P)
             if math.isnan(f0):
                 f0 = 0.0 if ph[j] <= p_lo else P[I_IMAX]
             if math.isnan(f1):
                 f1 = 0.0 if ph[j + 1] <= p_lo else P[I_IMAX]
     out[0] = np_interp2(target, tg[j], tg[j + 1], f0, f1)
     out[1] = current_for_gap(gap_for_pressure(ph_target, P), P)
-    out[2] = 0.0
 
 
 @jit(inline="always")

@@ -356,12 +356,10 @@ class FeedForward:
         if out is None:
             p, tg = self.p, self.theta_grid
             if self.fast:  # the same chain, in one compiled call (compiled.feedforward_at)
-                P, got = compiled._pack_params_cached(p), np.empty(3)
+                got = np.empty(2)
                 table = _NO_TABLE if self._grid is None else self._grid
-                args = (float(target), tg, self.ph, _holding_at(p, target), P, table)
-                compiled.feedforward_at(*args, math.nan, got)
-                if got[2]:  # a table point out of reach: clipped against p2 at 0 mA
-                    compiled.feedforward_at(*args, _p_lo(p, True), got)
+                P = compiled._pack_params_cached(p)
+                compiled.feedforward_at(float(target), tg, self.ph, _holding_at(p, target), P, table, got)
                 out = self._at[target] = (float(got[0]), float(got[1]))
                 return out
             j = min(max(int(np.searchsorted(tg, target, side="right")) - 1, 0), tg.size - 2)

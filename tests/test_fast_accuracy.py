@@ -427,8 +427,8 @@ def test_np_interp2_is_numpys_interpolation_to_the_bit(x0, width, f0, f1, s):
 def test_the_feedforward_at_a_target_is_the_tables_value_there(p, fast):
     """A law with a target builds no 2001-point table: its feed-forward, from the two table
     points around the target, equals the table's interpolation bit for bit (clipped points
-    included: the compiled twin, compiled.feedforward_at, then takes p2 at 0 mA in a second
-    call), and its exact current equals the component chain's."""
+    included: the compiled twin, compiled.feedforward_at, then computes p2 at 0 mA itself), and
+    its exact current equals the component chain's."""
     from model.system import FeedForward, _linkage_tables, _tables_of, feedforward_current
 
     theta_grid = _linkage_tables(p)[0]
